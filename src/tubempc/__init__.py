@@ -29,17 +29,27 @@ _LAZY: dict[str, str] = {
     "MayneTubeMPC": "tubempc.control",
     "Design": "tubempc.control",
     "simulate": "tubempc.sim",
+    "ScheduledTubeMPC": "tubempc.scheduled",
+    "ScheduledDesign": "tubempc.scheduled",
+}
+#: public name -> (module, attribute) where the two differ
+_ALIASES: dict[str, tuple[str, str]] = {
+    "load_design": ("tubempc.control.storage", "load_any_design"),
 }
 _SUBMODULES = {"sets", "systems", "synthesis", "tubes", "mpqp", "control", "plants", "sim",
-               "codegen", "hil", "cases", "tolerances"}
+               "codegen", "hil", "cases", "tolerances", "scheduled"}
 
 __all__ = ["errors", "TubeMPCError", "DimensionError", "EmptySetError", "InfeasibleDesignError",
-           "NotConvergedError", "SolverError", "__version__", *_LAZY, *sorted(_SUBMODULES)]
+           "NotConvergedError", "SolverError", "__version__", *_LAZY, *_ALIASES,
+           *sorted(_SUBMODULES)]
 
 
 def __getattr__(name: str) -> Any:
     if name in _LAZY:
         return getattr(importlib.import_module(_LAZY[name]), name)
+    if name in _ALIASES:
+        module, attr = _ALIASES[name]
+        return getattr(importlib.import_module(module), attr)
     if name in _SUBMODULES:
         return importlib.import_module(f"tubempc.{name}")
     raise AttributeError(f"module 'tubempc' has no attribute {name!r}")

@@ -197,6 +197,13 @@ def test_save_load_round_trip_is_exact_and_checked(design, tmp_path):
         assert np.array_equal(a.step(y, lam), b.step(y, lam))
     with pytest.raises(DesignFileError):
         Design.load(path)  # the other family's loader refuses it (typed error, no crash)
+    import tubempc as tm
+
+    assert isinstance(tm.load_design(path), ScheduledDesign)  # the dispatching loader reads it
+    other = tmp_path / "other.json"
+    other.write_text(path.read_text().replace('"scheduled-tube"', '"fancy-tube"'))
+    with pytest.raises(DesignFileError, match="unknown design kind 'fancy-tube'"):
+        tm.load_design(other)
     text = path.read_text().replace('"horizon": 0', '"horizon": 3')
     path.write_text(text)
     with pytest.raises(DesignFileError, match="edited or is corrupt"):

@@ -27,13 +27,15 @@ from tubempc.sets import Polytope
 from tubempc.sets.certificates import InclusionCertificate
 from tubempc.tolerances import MAX_HORIZON
 
-__all__ = ["save_design", "load_design", "content_sha256", "FORMAT_NAME", "FORMAT_VERSION",
-           "MIN_FORMAT_VERSION"]
+__all__ = ["save_design", "load_design", "load_any_design", "design_kind", "content_sha256",
+           "FORMAT_NAME", "FORMAT_VERSION", "MIN_FORMAT_VERSION", "DESIGN_KINDS"]
 
 FORMAT_NAME = "tubempc-design"
 FORMAT_VERSION = 2
 #: The oldest format version :func:`load_design` reads.
 MIN_FORMAT_VERSION = 1
+#: Every design kind a design file may record (one family each).
+DESIGN_KINDS = ("offline-tube", "mayne2006", "scheduled-tube")
 _SHA_KEY = "sha256"
 _SETS = ("estimation_tube", "control_tube", "state_region", "input_region")
 
@@ -144,6 +146,45 @@ def _read_meta(path: Path) -> dict[str, Any]:
                                   f"content ('{_SHA_KEY}') differs; save the design again "
                                   "from Python or re-run `tubempc design`")
     return meta
+
+
+def design_kind(path: Path) -> str:
+    """The ``kind`` recorded in the design file ``path`` (``"offline-tube"``, ``"mayne2006"``
+    or ``"scheduled-tube"``), read without loading the arrays.
+
+    Raises
+    ------
+    DesignFileError
+        When ``path`` is not a readable tubempc design file.
+    """
+    path = Path(path)
+    try:
+        meta = json.loads(path.read_text())
+    except FileNotFoundError as exc:
+        raise DesignFileError(f"no design file at {path}") from exc
+    except OSError as exc:
+        raise DesignFileError(f"cannot read the design file {path}: {exc}") from exc
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DesignFileError(f"{path} is not a tubempc design (not JSON: {exc})") from exc
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT_NAME:
+        raise DesignFileError(f"{path} is not a tubempc design file")
+    kind = meta.get("kind")
+    if kind not in DESIGN_KINDS:
+        raise DesignFileError(f"{path}: unknown design kind {kind!r}; this tubempc reads "
+                              f"{', '.join(DESIGN_KINDS)}")
+    return str(kind)
+
+
+def load_any_design(path: Path) -> Any:
+    """Read any design file, whatever its family: a :class:`tubempc.control.Design`
+    (``offline-tube``, ``mayne2006``) or a :class:`tubempc.scheduled.ScheduledDesign`
+    (``scheduled-tube``), dispatched on the recorded kind and re-checked as its own loader
+    does. This is what the command line, code generation, HIL and campaigns read."""
+    if design_kind(path) == "scheduled-tube":
+        from tubempc.scheduled.storage import load_scheduled
+
+        return load_scheduled(Path(path))
+    return load_design(Path(path))
 
 
 def load_design(path: Path) -> Any:
