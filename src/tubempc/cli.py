@@ -74,7 +74,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="spread the tube synthesis's candidate screening over a running Dask "
                         "scheduler (e.g. tcp://127.0.0.1:8786)")
 
-    s = sub.add_parser("simulate", help="simulate a saved design on its LPV model")
+    s = sub.add_parser("simulate", help="simulate a saved design (either family) on its LPV "
+                                        "model")
     s.add_argument("design", type=Path, help="a design.json")
     s.add_argument("--x0", type=_vector, required=True,
                    help="true initial state, e.g. --x0=-3.4,-7.6 (use '=' before a negative "
@@ -187,27 +188,25 @@ def _start_vectors(args: argparse.Namespace, design: Design) -> tuple[np.ndarray
 def _cmd_simulate(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from tubempc.control import Design
-    from tubempc.sim import LPVPlant, scenarios, simulate
-    from tubempc.sim.outputs import plot_run, run_summary, write_trajectory_csv
+    from tubempc.control.storage import load_any_design
+    from tubempc.sim import LPVPlant, simulate
+    from tubempc.sim.outputs import family_notes, plot_run, run_summary, write_trajectory_csv
+    from tubempc.sim.scenarios import scenario_for
 
     check_output_files(args.out, _SIM_FILES)
     if args.steps < 1 or args.steps > 100_000:
         raise DimensionError(f"--steps must be in 1..100000, got {args.steps}")
-    design = Design.load(args.design)
+    design = load_any_design(args.design)
     x0, xhat0 = _start_vectors(args, design)
-    scenario = {"constant": scenarios.Constant, "random": scenarios.RandomUniform,
-                "vertex": scenarios.VertexSwitching,
-                "adversarial": scenarios.Adversarial}[args.scenario]
-    sc = scenario.for_system(design.system) if hasattr(scenario, "for_system") \
-        else scenario(design.system)
     controller = design.controller(xhat0)
+    sc = scenario_for(args.scenario, design, controller)
     result = simulate(LPVPlant(design.system), controller, x0, xhat0, args.steps, sc,
                       rng=np.random.default_rng(args.seed))
     summary = run_summary(result, design.Q, design.R, design=str(args.design),
-                          scenario=args.scenario, seed=args.seed, x0=x0, xhat0=xhat0,
-                          files=dict(zip(("summary", "trajectory", "figure"), _SIM_FILES,
-                                         strict=True)))
+                          kind=design.kind, scenario=args.scenario, seed=args.seed, x0=x0,
+                          xhat0=xhat0, files=dict(zip(("summary", "trajectory", "figure"),
+                                                      _SIM_FILES, strict=True)))
+    summary.update(family_notes(design, result, xhat0))
     args.out.mkdir(parents=True, exist_ok=True)
     from tubempc._json import write_json
 
@@ -218,6 +217,13 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     short = {k: v for k, v in summary.items() if k not in ("status", "stage", "files")}
     print(dumps(short))
     print(f"written to {args.out}: {', '.join(_SIM_FILES)}")
+    start = summary.get("start_margin")
+    if start is not None and start < 0:
+        # the scheduled family's start condition, xhat0 in D_1 (docs/theory.md's theorem)
+        print(f"tubempc simulate: infeasible start: xhat0 = {xhat0.tolist()} is outside the "
+              f"stage-1 set D_1 by {-start:.3g} (its feasible starts, `tubempc info`); the "
+              "theorem's guarantees do not apply to this run", file=sys.stderr)
+        return EXIT_INFEASIBLE
     if result.n_steps and result.status[0] == "infeasible":
         print(f"tubempc simulate: infeasible start: the stage-1 problem has no solution at "
               f"xhat0 = {xhat0.tolist()} (outside the domain of attraction); the loop stopped "
@@ -250,12 +256,12 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
-    from tubempc.control import Design
     from tubempc.control.report import describe
+    from tubempc.control.storage import load_any_design
 
-    design = Design.load(args.design)
+    design = load_any_design(args.design)
     info = describe(design)
-    if not info["info"].get("quality"):
+    if info["family"] == "tube" and not info["info"].get("quality"):
         # a design saved without it (older files, quality=False): computed now, not stored
         import warnings
 
@@ -274,11 +280,11 @@ def _cmd_info(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from tubempc.control import Design
+    from tubempc.control.storage import load_any_design
     from tubempc.report import build_report
 
     check_output_files(args.out, ("report.html",))
-    design = Design.load(args.design)
+    design = load_any_design(args.design)
     written = build_report(design, args.out, x0=args.x0, xhat0=args.xhat0, steps=args.steps,
                            scenario=args.scenario, seed=args.seed, fmt=args.format,
                            design_path=str(args.design))

@@ -20,34 +20,69 @@ A spec looks like::
     initial_error = { lower = [-0.5, -0.5], upper = [0.5, 0.5] }
 
     [tubes]                        # optional: keyword options of tubempc.tubes.design_tubes
+
+The scheduled family (:class:`tubempc.ScheduledTubeMPC`, docs/theory.md "Scheduled tubes")
+is asked for with ``family = "scheduled"`` in ``[design]`` (the default, ``"tube"``, is the
+family above); its ``[design]`` has Q, R, initial_error and optionally safe_input (no method,
+horizon or stages), and its own keys live in ``[scheduled]``::
+
+    [design]
+    family = "scheduled"
+    Q = [[1, 0], [0, 1]]
+    R = [[0.01]]
+    initial_error = { lower = [-0.01, -0.01], upper = [0.01, 0.01] }
+
+    [scheduled]
+    observer_gains = [[[0.05, 0], [0, 0]], ...]   # optional: (J, n, p) per vertex, or (n, p)
+    transient = 8                                  # optional, >= 0 (default 0)
+    horizon = 0                                    # optional, >= 0 (default 0)
+    state_bounds = { lower = [-1, -60], upper = [1, 2] }   # optional (required if X unbounded)
+    terminal_region = { lower = [...], upper = [...] }     # optional
+
+Without ``observer_gains`` the design is asked for with ``observer_gains=None`` (the gains
+chosen by the family's own search).
 """
 
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from tubempc.errors import EmptySetError, SpecError, TubeMPCError
 from tubempc.tolerances import MAX_HORIZON
 
-__all__ = ["DesignSpec", "read_spec", "parse_spec"]
+__all__ = ["DesignSpec", "read_spec", "parse_spec", "FAMILIES", "METHOD_SCHEDULED"]
 
-_SECTIONS = {"system", "design", "tubes"}
+_SECTIONS = {"system", "design", "tubes", "scheduled"}
 _SYSTEM_KEYS = {"A", "B", "C", "X", "U", "W", "V", "nominal"}
-_DESIGN_KEYS = {"method", "Q", "R", "horizon", "stages", "initial_error", "safe_input"}
+_DESIGN_KEYS = {"family", "method", "Q", "R", "horizon", "stages", "initial_error",
+                "safe_input"}
 _METHODS = ("offline-tube", "mayne2006")
+#: ``[design] family``: the tube family (OfflineTubeMPC / the Mayne baseline, by ``method``)
+#: or the scheduled family (ScheduledTubeMPC, options in ``[scheduled]``).
+FAMILIES = ("tube", "scheduled")
+_SCHEDULED_KEYS = ("observer_gains", "transient", "horizon", "state_bounds", "terminal_region")
+#: What ``DesignSpec.method`` holds for the scheduled family (its design kind).
+METHOD_SCHEDULED = "scheduled-tube"
 
 
 @dataclass(frozen=True)
 class DesignSpec:
-    """A parsed spec: the system, the design keywords and the tube options."""
+    """A parsed spec: the system, the design keywords and the family's options.
+
+    ``family`` is ``"tube"`` (``method`` ``"offline-tube"`` or ``"mayne2006"``, options in
+    ``tube_options``) or ``"scheduled"`` (``method`` ``"scheduled-tube"``, options in
+    ``scheduled_options``: the keyword arguments of :meth:`tubempc.ScheduledTubeMPC.design`).
+    """
 
     system: Any
     method: str
     design: dict[str, Any]
     tube_options: dict[str, Any]
+    family: str = "tube"
+    scheduled_options: dict[str, Any] = field(default_factory=dict)
 
     def build(self, progress: Any = None, synthesis_progress: Any = None,
               mapper: Any = None) -> Any:
@@ -60,6 +95,14 @@ class DesignSpec:
         from tubempc.control import MayneTubeMPC, OfflineTubeMPC
 
         d = self.design
+        if self.family == "scheduled":
+            # the family's design is one pass (sets, laws, certificate), no progress hooks
+            from tubempc.scheduled import ScheduledTubeMPC
+
+            opts = dict(self.scheduled_options)
+            opts.setdefault("observer_gains", None)  # None: the family chooses the gains
+            return ScheduledTubeMPC.design(self.system, d["Q"], d["R"], d["initial_error"],
+                                           safe_input=d.get("safe_input"), **opts)
         common = dict(safe_input=d.get("safe_input"), **self.tube_options)
         if mapper is not None:
             common["search_options"] = dict(common.get("search_options") or {}, mapper=mapper)
@@ -155,12 +198,24 @@ def parse_spec(text: str, path: str = "<spec>") -> DesignSpec:
     for key in ("A", "B", "C", "X", "U", "W", "V"):
         if key not in system_data:
             raise SpecError(f"{path}: [system] is missing key '{key}'")
-    method = design_data.pop("method", "offline-tube")
-    if method not in _METHODS:
-        raise _error(text, path, "method", "design", f"must be one of {_METHODS}, got "
-                     f"{method!r}")
-    needed = ["Q", "R", "horizon", "initial_error"] + (["stages"] if method != "mayne2006"
-                                                        else [])
+    family = design_data.pop("family", "tube")
+    if family not in FAMILIES:
+        raise _error(text, path, "family", "design", f"must be one of {FAMILIES}, got "
+                     f"{family!r}")
+    if family == "scheduled":
+        _check_scheduled_layout(text, path, data, design_data)
+        method = METHOD_SCHEDULED
+        needed = ["Q", "R", "initial_error"]
+    else:
+        if "scheduled" in data:
+            raise _error(text, path, "scheduled", None, "the [scheduled] section needs "
+                         'family = "scheduled" in [design]')
+        method = design_data.pop("method", "offline-tube")
+        if method not in _METHODS:
+            raise _error(text, path, "method", "design", f"must be one of {_METHODS}, got "
+                         f"{method!r}")
+        needed = ["Q", "R", "horizon", "initial_error"] + (["stages"] if method != "mayne2006"
+                                                            else [])
     for key in needed:
         if key not in design_data:
             raise SpecError(f"{path}: [design] is missing key '{key}'")
@@ -197,6 +252,8 @@ def parse_spec(text: str, path: str = "<spec>") -> DesignSpec:
             design_data[key] = check_weight(design_data[key], key, size, definite=definite)
         except TubeMPCError as exc:
             raise _error(text, path, key, "design", str(exc)) from exc
+    scheduled_options = _scheduled_options(text, path, data.get("scheduled", {}), system) \
+        if family == "scheduled" else {}
     tube_options = dict(data.get("tubes", {}))
     if tube_options:
         import inspect
@@ -212,7 +269,78 @@ def parse_spec(text: str, path: str = "<spec>") -> DesignSpec:
                 raise _error(text, path, key, "tubes",
                              f"unknown tube option; expected one of {allowed}")
     return DesignSpec(system=system, method=method, design=design_data,
-                      tube_options=tube_options)
+                      tube_options=tube_options, family=family,
+                      scheduled_options=scheduled_options)
+
+
+def _shown(value: Any) -> str:
+    """The value as the message quotes it (long arrays cut)."""
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _check_scheduled_layout(text: str, path: str, data: dict[str, Any],
+                            design_data: dict[str, Any]) -> None:
+    """The keys of the tube family are not keys of the scheduled one (say where they go)."""
+    where = {"method": "the scheduled family has no method (family = \"scheduled\" is it)",
+             "horizon": "the scheduled family's horizon goes in [scheduled]",
+             "stages": "the scheduled family's stages are [scheduled] transient + horizon + 1"}
+    for key, why in where.items():
+        if key in design_data:
+            raise _error(text, path, key, "design", f"not a key of the scheduled family "
+                         f"(got {_shown(design_data[key])}): {why}")
+    if "tubes" in data:
+        raise _error(text, path, "tubes", None, "the [tubes] options belong to the tube "
+                     "family; the scheduled family reads [scheduled]")
+
+
+def _scheduled_options(text: str, path: str, section: Any, system: Any) -> dict[str, Any]:
+    """The keyword arguments of ScheduledTubeMPC.design from ``[scheduled]``, checked."""
+    import numpy as np
+
+    if not isinstance(section, dict):
+        raise _error(text, path, "scheduled", None, "must be a section [scheduled]")
+    for key in section:
+        if key not in _SCHEDULED_KEYS:
+            raise _error(text, path, key, "scheduled",
+                         f"unknown key; expected one of {sorted(_SCHEDULED_KEYS)}")
+    out: dict[str, Any] = {}
+    for key in ("transient", "horizon"):
+        if key in section:
+            value = section[key]
+            if not isinstance(value, int) or isinstance(value, bool) \
+                    or not 0 <= value <= MAX_HORIZON:
+                raise _error(text, path, key, "scheduled",
+                             f"must be an integer in 0..{MAX_HORIZON}, got {_shown(value)}")
+            out[key] = value
+    if "observer_gains" in section:
+        value = section["observer_gains"]
+        J, n, p = system.n_vertices, system.nx, system.ny
+        try:
+            L = np.array(value, dtype=float)
+        except (TypeError, ValueError):
+            L = None
+        if L is None or L.shape not in ((J, n, p), (n, p)):
+            got = "not a numeric array" if L is None else f"shape {L.shape}"
+            raise _error(text, path, "observer_gains", "scheduled",
+                         f"must be one ({n}, {p}) gain or one per vertex ({J}, {n}, {p}); "
+                         f"got {got}: {_shown(value)}")
+        if not np.all(np.isfinite(L)):
+            raise _error(text, path, "observer_gains", "scheduled",
+                         f"must be finite, got {_shown(value)}")
+        out["observer_gains"] = L
+    for key in ("state_bounds", "terminal_region"):
+        if key in section:
+            try:
+                P = _polytope(section[key], key)
+            except (TypeError, TubeMPCError) as exc:
+                raise _error(text, path, key, "scheduled", str(exc)) from exc
+            if P.dim != system.nx:
+                raise _error(text, path, key, "scheduled",
+                             f"must be a set in R^{system.nx} (the state), got one in "
+                             f"R^{P.dim}: {_shown(section[key])}")
+            out[key] = P
+    return out
 
 
 def read_spec(path: str | Path) -> DesignSpec:

@@ -24,11 +24,60 @@ def _set_summary(P: Any) -> dict[str, Any]:
     return out
 
 
-def describe(design: Any) -> dict[str, Any]:
-    """A JSON-able summary of ``design``."""
+def _certificate_summary(design: Any) -> dict[str, Any]:
     by_condition: dict[str, float] = defaultdict(lambda: float("inf"))
     for c in design.certificate:
         by_condition[c.name] = min(by_condition[c.name], float(c.margin))
+    return {"margin_convention": MARGIN_CONVENTION, "conditions": len(design.certificate),
+            "min_margin": float(design.min_margin),
+            "min_margin_by_condition": dict(sorted(by_condition.items()))}
+
+
+def _volume(P: Any) -> float | None:
+    """The volume of a bounded polytope of dimension <= 3 (else None: not computed)."""
+    if P.dim > 3 or not P.is_bounded:
+        return None
+    return float(P.volume)
+
+
+def _describe_scheduled(design: Any) -> dict[str, Any]:
+    """describe() of a scheduled design (docs/theory.md, "Scheduled tubes"): the sets D_i,
+    P_i, St_i of every stage, D_1 against X, the certificate."""
+    sysm = design.system
+    N = design.n_stages
+    stages = []
+    for st in design.stages:
+        entry: dict[str, Any] = {"stage": st.index, "law": st.law.kind,
+                                 "regions": int(st.law.n_regions)}
+        for name in ("domain", "law_domain", "estimation_tube"):
+            entry[name] = _set_summary(getattr(st, name))
+        stages.append(entry)
+    D1 = design.stages[0].domain
+    vol_d1, vol_x, vol_xs = _volume(D1), _volume(sysm.X), _volume(design.state_region)
+    L = np.asarray(design.observer_gains, dtype=float)
+    return {
+        "kind": design.kind, "family": "scheduled", "nx": sysm.nx, "nu": sysm.nu,
+        "ny": sysm.ny, "vertices": sysm.n_vertices, "horizon": design.horizon,
+        "transient": N - design.horizon - 1, "n_stages": N,
+        "observer_gains": L.tolist(),
+        "norm_L_2": [float(np.linalg.norm(Lj, 2)) for Lj in L],
+        "stages": stages,
+        "domain_of_attraction": {
+            "set": "D_1", "volume": vol_d1, "X_volume": vol_x,
+            "ratio_to_X": None if vol_d1 is None or not vol_x else vol_d1 / vol_x,
+            "X_bounded": bool(sysm.X.is_bounded),
+            "tightened_volume": vol_xs,
+            "ratio_to_tightened": None if vol_d1 is None or not vol_xs else vol_d1 / vol_xs},
+        "terminal_set": _set_summary(design.terminal_set),
+        "certificate": _certificate_summary(design),
+        "info": dict(design.info),
+    }
+
+
+def describe(design: Any) -> dict[str, Any]:
+    """A JSON-able summary of ``design`` (either family: ``family`` says which)."""
+    if getattr(design, "kind", None) == "scheduled-tube":
+        return _describe_scheduled(design)
     stages = []
     for i, st in enumerate(design.stages, start=1):
         entry: dict[str, Any] = {
@@ -42,19 +91,56 @@ def describe(design: Any) -> dict[str, Any]:
         stages.append(entry)
     sysm = design.system
     return {
-        "kind": design.kind, "nx": sysm.nx, "nu": sysm.nu, "ny": sysm.ny,
+        "kind": design.kind, "family": "tube", "nx": sysm.nx, "nu": sysm.nu, "ny": sysm.ny,
         "vertices": sysm.n_vertices, "horizon": design.horizon, "stages": stages,
         "terminal_set": _set_summary(design.terminal_set),
-        "certificate": {"margin_convention": MARGIN_CONVENTION,
-                        "conditions": len(design.certificate),
-                        "min_margin": float(design.min_margin),
-                        "min_margin_by_condition": dict(sorted(by_condition.items()))},
+        "certificate": _certificate_summary(design),
         "info": dict(design.info),
     }
 
 
+def _set_line(name: str, s: dict[str, Any]) -> str:
+    vol = f", volume {s['volume']:.4g}" if "volume" in s else ""
+    return f"    {name:16s} {s['constraints']:3d} constraints, box {s['box'][0]} .. " \
+           f"{s['box'][1]}{vol}"
+
+
+def _certificate_lines(cert: dict[str, Any]) -> list[str]:
+    lines = [f"certificate: {cert['conditions']} inclusions, min margin "
+             f"{cert['min_margin']:.3e}  (margin > 0: holds, < 0: violated)"]
+    for name, margin in cert["min_margin_by_condition"].items():
+        lines.append(f"  {name:8s} min margin {margin:.3e}")
+    return lines
+
+
+def _format_scheduled(info: dict[str, Any]) -> str:
+    def num(x: float | None) -> str:
+        return "n/a" if x is None else f"{x:.4g}"
+
+    lines = [f"design: {info['kind']}  (family scheduled; nx={info['nx']}, nu={info['nu']}, "
+             f"ny={info['ny']}, {info['vertices']} vertices; {info['n_stages']} stages = "
+             f"{info['transient']} transient + horizon {info['horizon']} + terminal)",
+             "observer gains: |L_j|_2 = "
+             + ", ".join(f"{v:.4g}" for v in info["norm_L_2"])]
+    for st in info["stages"]:
+        lines.append(f"  stage {st['stage']}: law {st['law']}, {st['regions']} regions")
+        for name, label in (("domain", "D_i"), ("law_domain", "P_i (law)"),
+                            ("estimation_tube", "St_i")):
+            lines.append(_set_line(label, st[name]))
+    doa = info["domain_of_attraction"]
+    ratio_x = num(doa["ratio_to_X"]) if doa["X_bounded"] else "n/a (X is unbounded)"
+    lines.append(f"D_1 (the feasible starts xhat0): volume {num(doa['volume'])}; ratio to X "
+                 f"{ratio_x}; ratio to the tightened state region (X ∩ state_bounds) ⊖ St "
+                 f"{num(doa['ratio_to_tightened'])}")
+    lines.append("terminal set D_N:" + _set_line("", info["terminal_set"])[20:])
+    lines += _certificate_lines(info["certificate"])
+    return "\n".join(lines)
+
+
 def format_description(info: dict[str, Any]) -> str:
     """Render :func:`describe`'s output as text."""
+    if info.get("family") == "scheduled":
+        return _format_scheduled(info)
     lines = [f"design: {info['kind']}  (nx={info['nx']}, nu={info['nu']}, ny={info['ny']}, "
              f"{info['vertices']} vertices, horizon {info['horizon']}, "
              f"{len(info['stages'])} stage(s))"]
@@ -70,9 +156,5 @@ def format_description(info: dict[str, Any]) -> str:
     quality = info.get("info", {}).get("quality")
     if quality:
         lines.append(f"quality: {quality['summary']}")
-    cert = info["certificate"]
-    lines.append(f"certificate: {cert['conditions']} inclusions, min margin "
-                 f"{cert['min_margin']:.3e}  (margin > 0: holds, < 0: violated)")
-    for name, margin in cert["min_margin_by_condition"].items():
-        lines.append(f"  {name:8s} min margin {margin:.3e}")
+    lines += _certificate_lines(info["certificate"])
     return "\n".join(lines)

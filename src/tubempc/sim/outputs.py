@@ -26,7 +26,8 @@ import numpy as np
 from tubempc._files import atomic_write_bytes
 from tubempc.sim.result import MARGIN_CONVENTION, SimulationResult
 
-__all__ = ["run_summary", "write_trajectory_csv", "plot_run", "run_figure", "SUMMARY_FORMAT"]
+__all__ = ["run_summary", "write_trajectory_csv", "plot_run", "run_figure", "family_notes",
+           "SUMMARY_FORMAT"]
 
 SUMMARY_FORMAT = "tubempc-simulation"
 
@@ -77,6 +78,32 @@ def run_summary(result: SimulationResult, Q: Any = None, R: Any = None,
                                             "was not ok)")
         summary["true_cost"] = result.true_cost(Q, R)
     return summary
+
+
+#: What the per-step conditions of the scheduled family measure (docs/theory.md, "Scheduled
+#: tubes"): its controller records xbar = 0, ubar = u, so the control-tube check is xhat in D_i.
+SCHEDULED_CONDITIONS = {
+    "x_in_X": "x_k in X",
+    "u_in_U": "u_k in U",
+    "estimation_error_in_tube": "x_k - xhat_k in St_i",
+    "control_error_in_tube": "xhat_k in D_i (the stage's set; the family has no nominal "
+                             "trajectory, xbar = 0)",
+    "feasible": "every vertex point p_j = A_j xhat + L_j nu in the stage law's domain",
+    "stage_monotone": "i_k = min(k + 1, N)",
+}
+
+
+def family_notes(design: Any, result: SimulationResult, xhat0: Any) -> dict[str, Any]:
+    """Keys a run summary adds for the design's family: for the scheduled family the start
+    condition ``start_margin`` (depth of xhat0 in D_1, positive = a feasible start), what each
+    condition measures, and no nominal cost (it has no nominal trajectory); nothing for the
+    tube family."""
+    if getattr(design, "kind", None) != "scheduled-tube":
+        return {}
+    return {"family": "scheduled", "start_margin": float(design.start_margin(xhat0)),
+            "conditions": dict(SCHEDULED_CONDITIONS), "nominal_cost": None,
+            "nominal_cost_note": "undefined: the scheduled family has no nominal trajectory "
+                                 "(the trajectory's xbar is 0 and ubar is u)"}
 
 
 def _cell(v: Any) -> str:
@@ -138,6 +165,8 @@ def run_figure(result: SimulationResult, *, title: str = "") -> Any:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    if getattr(result.tubes, "kind", None) == "scheduled-tube" and result.x.shape[1] == 2:
+        return _scheduled_run_figure(result, title)
     nu = result.u.shape[1]
     fig = plt.figure(figsize=(11, 4.2))
     grid = fig.add_gridspec(nu, 2, width_ratios=(1.1, 1))
@@ -153,6 +182,73 @@ def run_figure(result: SimulationResult, *, title: str = "") -> Any:
         h, lab = axes_u[0].get_legend_handles_labels()
         axes_u[-1].legend(h, lab, loc="upper left", bbox_to_anchor=(0.0, -0.22), ncol=3,
                           fontsize=8, frameon=False)
+    if result.stop_reason:
+        fig.text(0.5, 0.01, f"stopped: {result.stop_reason}", ha="center", fontsize=8,
+                 color="tab:red")
+    fig.tight_layout()
+    return fig
+
+
+def _scheduled_run_figure(result: SimulationResult, title: str) -> Any:
+    """run_figure of a scheduled design (2 states): the stage sets D_i outlined (D_1 darkest),
+    St_i around every xhat_k (cyan), x (yellow) and xhat (red); the applied input over time.
+    This family has no nominal trajectory, so no xbar / ubar is drawn."""
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Polygon
+
+    from tubempc.sim._sets import vertices_of
+    from tubempc.sim.plotting import COLORS
+
+    def ordered(V: np.ndarray) -> np.ndarray:
+        c = V.mean(axis=0)
+        return V[np.argsort(np.arctan2(V[:, 1] - c[1], V[:, 0] - c[0]))]
+
+    design = result.tubes
+    N = len(design.stages)
+    fig = plt.figure(figsize=(11, 4.2))
+    grid = fig.add_gridspec(result.u.shape[1], 2, width_ratios=(1.1, 1))
+    ax = fig.add_subplot(grid[:, 0])
+    for i, st in enumerate(design.stages, start=1):
+        V = ordered(vertices_of(st.domain, f"stages[{i - 1}].domain", 2))
+        shade = 0.25 + 0.6 * (i - 1) / max(N - 1, 1)
+        ax.add_patch(Polygon(V, closed=True, fill=False, lw=1.0 if i in (1, N) else 0.5,
+                             edgecolor=str(shade), zorder=1,
+                             label="D_1 (darkest) .. D_N" if i == 1 else None))
+    tubes: dict[int, np.ndarray] = {}
+    for k in range(result.n_steps):
+        i = int(result.stage[k])
+        if not 1 <= i <= N:
+            continue
+        if i not in tubes:
+            tubes[i] = ordered(vertices_of(design.stages[i - 1].estimation_tube,
+                                           f"stages[{i - 1}].estimation_tube", 2))
+        ax.add_patch(Polygon(tubes[i] + result.xhat[k], closed=True, alpha=0.3, lw=0.5,
+                             facecolor=COLORS["estimation_tube"],
+                             edgecolor=COLORS["estimation_tube"], zorder=2,
+                             label="St_i around xhat" if k == 0 else None))
+    ax.plot(result.x[:, 0], result.x[:, 1], ".-", color=COLORS["x"], lw=1.2, ms=4, zorder=3,
+            label="x (plant)")
+    ax.plot(result.xhat[:, 0], result.xhat[:, 1], ".-", color=COLORS["xhat"], lw=1.0, ms=3,
+            zorder=4, label="xhat (observer)")
+    ax.autoscale_view()
+    ax.set_xlabel("x1")
+    ax.set_ylabel("x2")
+    ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.14), ncol=2, fontsize=8,
+              frameon=False)
+    ax.set_title(title or "closed loop (scheduled design)", fontsize=10)
+    lo, hi = design.system.U.bounding_box()
+    for c in range(result.u.shape[1]):
+        axu = fig.add_subplot(grid[c, 1])
+        k = np.arange(result.n_steps)
+        if result.n_steps:
+            axu.step(k, result.u[:, c], where="post", color=COLORS["u"], label="u (applied)")
+        for bound in (lo[c], hi[c]):
+            axu.axhline(bound, color="0.4", lw=0.8, ls="--")
+        axu.set_ylabel(f"u{c + 1}")
+        axu.set_xlabel("k")
+        if c == 0:
+            axu.plot([], [], color="0.4", lw=0.8, ls="--", label="bounds of U")
+            axu.legend(loc="best", fontsize=8, frameon=False)
     if result.stop_reason:
         fig.text(0.5, 0.01, f"stopped: {result.stop_reason}", ha="center", fontsize=8,
                  color="tab:red")

@@ -27,7 +27,8 @@ from tubempc.sim.plants import check_weights
 from tubempc.tolerances import SIM_DEGENERATE_WIDTH
 
 __all__ = ["Scenario", "StepInfo", "Constant", "RandomUniform", "VertexSwitching",
-           "Adversarial", "AdversarialChoice", "rotating_direction"]
+           "Adversarial", "AdversarialChoice", "rotating_direction", "SCENARIO_NAMES",
+           "scenario_for"]
 
 Sample = tuple[np.ndarray, np.ndarray, np.ndarray]
 
@@ -393,3 +394,42 @@ class Adversarial(_UncertaintySets):
             value = float(total[j, a])
         return AdversarialChoice(self._vertex(int(j)), self.W_vertices[int(a)].copy(),
                                  self.V_vertices[b].copy(), value, "rotating")
+
+
+#: The scenarios the command line offers (``--scenario``), each for any design family.
+SCENARIO_NAMES = ("constant", "random", "vertex", "adversarial")
+
+
+def _scheduled_adversary(design: Any, controller: Any) -> Any:
+    from tubempc.scheduled.adversary import ScheduledAdversary
+
+    return ScheduledAdversary(design, controller)
+
+
+#: design kind -> the adversary of that family (default :class:`Adversarial`, which predicts
+#: the nominal trajectory of the tube family; the scheduled family has none, and its adversary
+#: probes the controller itself).
+_ADVERSARIES: dict[str, Callable[[Any, Any], Any]] = {"scheduled-tube": _scheduled_adversary}
+
+
+def scenario_for(name: str, design: Any, controller: Any) -> Any:
+    """The scenario ``name`` (one of :data:`SCENARIO_NAMES`) for a closed loop of ``design``
+    run by ``controller``: the nominal weights (``constant``), uniform (``random``), vertex
+    switching (``vertex``) or the design family's one-step adversary (``adversarial``).
+
+    Raises
+    ------
+    DimensionError
+        On an unknown name.
+    """
+    system = design.system
+    if name == "constant":
+        return Constant.for_system(system)
+    if name == "random":
+        return RandomUniform(system)
+    if name == "vertex":
+        return VertexSwitching(system)
+    if name == "adversarial":
+        make = _ADVERSARIES.get(str(getattr(design, "kind", "")))
+        return Adversarial(system) if make is None else make(design, controller)
+    raise DimensionError(f"scenario must be one of {', '.join(SCENARIO_NAMES)}; got {name!r}")
