@@ -60,9 +60,9 @@ def _design(args: argparse.Namespace) -> tuple[Any, dict[str, Any], Any]:
     if (args.case is None) == (args.design is None):
         raise DimensionError("give either CASE or --design path/design.json (not both)")
     if args.design is not None:
-        from tubempc.control import Design
+        from tubempc.control.storage import load_any_design
 
-        return Design.load(args.design), {"design_file": str(args.design)}, None
+        return load_any_design(args.design), {"design_file": str(args.design)}, None
     return (case_design(args.case, args.controller),
             {"case": args.case, "controller": args.controller}, case_plant(args.case))
 

@@ -26,6 +26,8 @@ import numpy as np
 from tubempc.errors import DimensionError, NotConvergedError
 from tubempc.sim._sets import HRep, hrep, vertices_of
 from tubempc.sim.campaign.model import BatchModel, evaluate_law
+from tubempc.sim.campaign.scheduled import KIND as KIND_SCHEDULED
+from tubempc.sim.campaign.scheduled import scheduled_adversary_choice
 from tubempc.sim.campaign.vectorized import BatchStep
 from tubempc.tolerances import SIM_DEGENERATE_WIDTH
 
@@ -149,6 +151,9 @@ class BatchAdversarial:
     and pick the combination with the largest margin in St_{i'} or Sb_{i'}, i' = min(k + 2, N).
     The margin is convex in (lam, w, v), so a vertex combination attains the one-step maximum.
     Ties go to the first combination in (j, W vertex, V vertex) order, as the scalar rule.
+    For a scheduled design the rule is that of
+    :class:`tubempc.scheduled.adversary.ScheduledAdversary`
+    (:func:`~tubempc.sim.campaign.scheduled.scheduled_adversary_choice`).
     """
 
     name = "adversarial"
@@ -164,6 +169,9 @@ class BatchAdversarial:
         value; among equal values the pick may differ from the scalar rule's tie order.
         """
         m = step.model
+        if getattr(m, "kind", None) == KIND_SCHEDULED:
+            # the scheduled family's rule: it probes the law at every vertex (module scheduled)
+            return scheduled_adversary_choice(k, step)
         i, i_next = m.stage(k), m.stage(k + 1)
         L = m.stages[i - 1].L
         St, Sb = m.stages[i_next - 1].St, m.stages[i_next - 1].Sb
@@ -266,7 +274,8 @@ def sample_initial(model: BatchModel, runs: int, rng: np.random.Generator, *,
                    error: str = "uniform", xhat0: Any = None) -> tuple[np.ndarray, np.ndarray]:
     """Initial conditions ``(x0, xhat0)``, each ``(runs, n)``, that satisfy Theorem 1's
     assumptions: xhat0 feasible for stage 1 (uniform over the domain of attraction, by
-    rejection from the stage-1 law's parameter box; or the given point for every run) and
+    rejection from the stage-1 law's parameter box; for a scheduled design uniform in D_1;
+    or the given point for every run) and
     x0 - xhat0 in the initial error set X0_err (``error="uniform"``: uniform in it,
     ``"vertices"``: at its vertices).
 
@@ -281,7 +290,11 @@ def sample_initial(model: BatchModel, runs: int, rng: np.random.Generator, *,
     if error not in ("uniform", "vertices"):
         raise DimensionError(f"error must be 'uniform' or 'vertices'; got {error!r}")
     law = model.stages[0].law
-    if xhat0 is not None:
+    start_set = getattr(model, "start_set", None)  # a scheduled design's D_1
+    if xhat0 is None and start_set is not None:
+        X = uniform_in(hrep(start_set, "D_1", n), vertices_of(start_set, "D_1", n), runs,
+                       rng, "D_1")
+    elif xhat0 is not None:
         xh = np.asarray(xhat0, dtype=float).reshape(-1)
         if xh.shape != (n,) or not np.all(np.isfinite(xh)):
             raise DimensionError(f"xhat0 must be a finite vector of shape ({n},); got "

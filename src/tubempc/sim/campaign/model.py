@@ -92,14 +92,20 @@ class BatchModel:
         return min(k + 1, self.N)
 
 
-def batch_model(design: Any) -> BatchModel:
+def batch_model(design: Any) -> Any:
     """Read the arrays of ``design`` (a :class:`~tubempc.control.Design`).
+
+    A scheduled design (kind ``"scheduled-tube"``) gets its own model,
+    :class:`~tubempc.sim.campaign.scheduled.ScheduledBatchModel` (per-vertex gains, no K).
 
     Raises
     ------
     DimensionError
         If ``design`` lacks a system, stages or laws, or their shapes do not fit.
     """
+    family = _FAMILY_MODELS.get(str(getattr(design, "kind", "")))
+    if family is not None:
+        return family(design)
     for attr in ("system", "stages", "safe_input", "Q", "R", "initial_error"):
         if not hasattr(design, attr):
             raise DimensionError(f"design must be a tubempc Design; {type(design).__name__} "
@@ -136,6 +142,16 @@ def batch_model(design: Any) -> BatchModel:
         V_vertices=vertices_of(sysm.V, "system.V", p),
         stages=tuple(stages), safe=safe, Q=_ro(design.Q), R=_ro(np.atleast_2d(design.R)),
         initial_error=design.initial_error, design=design)
+
+
+def _scheduled_model(design: Any) -> Any:
+    from tubempc.sim.campaign.scheduled import scheduled_batch_model
+
+    return scheduled_batch_model(design)
+
+
+#: design kind -> the batch model of that family (default: the tube family's BatchModel).
+_FAMILY_MODELS = {"scheduled-tube": _scheduled_model}
 
 
 def is_explicit(law: Any) -> bool:

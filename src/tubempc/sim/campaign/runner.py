@@ -31,6 +31,7 @@ from tubempc.errors import DimensionError
 from tubempc.sim.campaign import storage
 from tubempc.sim.campaign.families import FAMILIES, make_sampler, sample_initial
 from tubempc.sim.campaign.model import BatchModel, batch_model
+from tubempc.sim.campaign.scheduled import ScheduledBatchModel
 from tubempc.sim.campaign.vectorized import CONDITIONS, MARGIN_CONDITIONS, simulate_batch
 from tubempc.tolerances import SIM_FLAG_TOL
 
@@ -157,14 +158,14 @@ _DESIGNS: dict[str, Any] = {}
 
 def _load_payload(payload: tuple[bytes, bytes]) -> Any:
     """The design of a payload, loaded once per worker process (cached by checksum)."""
-    from tubempc.control import Design
+    from tubempc.control.storage import load_any_design
 
     key = hashlib.sha256(payload[0]).hexdigest()
     if key not in _DESIGNS:
         with tempfile.TemporaryDirectory() as tmp:
             (Path(tmp) / "design.json").write_bytes(payload[0])
             (Path(tmp) / "design.npz").write_bytes(payload[1])
-            _DESIGNS[key] = batch_model(Design.load(Path(tmp) / "design.json"))
+            _DESIGNS[key] = batch_model(load_any_design(Path(tmp) / "design.json"))
     return _DESIGNS[key]
 
 
@@ -247,7 +248,8 @@ def run_chunk(payload: Any, spec: ChunkSpec, plant: Any = None) -> dict[str, Any
     if isinstance(payload, tuple):
         model = _load_payload(payload)
     else:
-        model = payload if isinstance(payload, BatchModel) else batch_model(payload)
+        model = payload if isinstance(payload, (BatchModel, ScheduledBatchModel)) \
+            else batch_model(payload)
     run_ids = np.arange(spec.start, spec.start + spec.runs, dtype=np.int64)
     positions = spec.family_of(run_ids)
     parts, worst_parts, picked = [], [], []
@@ -344,7 +346,9 @@ def run_campaign(design: Any, out: str | Path, config: CampaignConfig, *,
     Parameters
     ----------
     design:
-        A :class:`~tubempc.control.Design` (saved into ``out/design/``).
+        A :class:`~tubempc.control.Design` or a scheduled design (saved into
+        ``out/design/``; a scheduled one runs the vectorised loop of
+        :mod:`tubempc.sim.campaign.scheduled`).
     out:
         The campaign folder (new, empty, or one this campaign wrote: then it resumes).
     config:

@@ -22,6 +22,7 @@ import numpy as np
 from tubempc._validation import as_matrix
 from tubempc.errors import DimensionError
 from tubempc.sim.campaign.model import BatchModel, batch_model, evaluate_law
+from tubempc.sim.campaign.scheduled import ScheduledBatchModel, simulate_scheduled_batch
 from tubempc.tolerances import SIM_FLAG_TOL
 
 __all__ = ["BatchStep", "BatchSampler", "BatchResult", "simulate_batch", "CONDITIONS",
@@ -184,7 +185,9 @@ def simulate_batch(design: Any, x0: Any, xhat0: Any, steps: int, sampler: Any, *
     Parameters
     ----------
     design:
-        A :class:`~tubempc.control.Design` (or a :class:`BatchModel` of one).
+        A :class:`~tubempc.control.Design` (or a :class:`BatchModel` of one), or a scheduled
+        design (or its model): then :func:`~tubempc.sim.campaign.scheduled.
+        simulate_scheduled_batch` runs the scheduled loop.
     x0, xhat0:
         Initial states and estimates, ``(R, n)``.
     steps:
@@ -212,7 +215,12 @@ def simulate_batch(design: Any, x0: Any, xhat0: Any, steps: int, sampler: Any, *
     DimensionError
         On malformed arguments or a sampler/plant returning wrong shapes.
     """
-    model = design if isinstance(design, BatchModel) else batch_model(design)
+    model = design if isinstance(design, (BatchModel, ScheduledBatchModel)) \
+        else batch_model(design)
+    if isinstance(model, ScheduledBatchModel):
+        # the scheduled family chooses u after lam is measured: its own loop
+        return simulate_scheduled_batch(model, x0, xhat0, steps, sampler, rng=rng,
+                                        plant=plant, record=record, tol=tol)
     n, m = model.nx, model.nu
     x = as_matrix(x0, "x0", (None, n)).copy()
     R = x.shape[0]
