@@ -246,3 +246,26 @@ MPQP_BOUNDARY_PROBE: float = 4e-9
 #: of K that the region tolerance, not a missing region, decides it (a 6-state chain had one at
 #: 5e-9). evaluate() still reports it infeasible: region membership stays exact.
 MPQP_NEAR_MISS_TOL: float = 1e-8
+
+#: Generated firmware of the scheduled family (tubempc.codegen, issue 13) against
+#: tubempc.scheduled.ScheduledController: largest |u_C - u_Python| and |xhat_C - xhat_Python|,
+#: relative to max(1, |xhat|), step by step over closed loops (C free running beside the Python
+#: controller on the same y, lam) and single stage maps. float32 rounds each product by ~6e-8
+#: relative and one step sums J (A_j xhat + L_j nu) terms; measured gaps are ~1e-7 (docs in
+#: tests/codegen/test_scheduled_codegen.py print them), so 1e-5 is rounding with a wide margin
+#: while a wrong vertex, weight or gain (|du| ~ 1e-2) fails. float64: the same operations in a
+#: different order than numpy, a few ulps.
+CODEGEN_SCHEDULED_FLOAT32_TOL: float = 1e-5
+CODEGEN_SCHEDULED_FLOAT64_TOL: float = 1e-12
+
+#: Interval arithmetic (tubempc.plants.intervals): libm's and numpy's ``exp`` are faithful, not
+#: correctly rounded (glibc: < 1 ulp; numpy's SIMD double exp: < 4 ulp), so an interval ``exp``
+#: widens each bound by this relative amount (~45 ulp) before rounding outward.
+INTERVAL_EXP_REL_ERROR: float = 1e-14
+
+#: The bed twin (FluidizedBedPlant.step) is floating-point RK4; its proven error bounds
+#: (tubempc.plants.bed_enclosure) enclose the exact-arithmetic RK4 map. The twin's own rounding
+#: over one 60 s step (30 substeps of ~40 operations each on values up to ~350, each rounded by
+#: 2^-53 relative: forward-error estimate 30 * 40 * 350 * 1.1e-16 ~ 5e-11, Higham 2002 ch. 3) is
+#: covered by widening every proven bound by this absolute amount (mol/m3 and K).
+BED_TWIN_ROUNDING_ALLOWANCE: float = 1e-9

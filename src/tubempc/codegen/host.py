@@ -1,8 +1,9 @@
 """The host build of the firmware through ctypes: the equivalence tests' window on the C.
 
 :class:`HostFirmware` loads ``build/host/libtubempc.so`` of an exported folder and offers the
-same ``step(y, lam)`` as :class:`tubempc.control.TubeMPCController` (plus the C status), and a
-batched law evaluation (one C call for many points, so 10^5 states cost milliseconds).
+same ``step(y, lam)`` as :class:`tubempc.control.TubeMPCController` (plus the C status), the
+scheduled family's stateless ``act`` (``tmpc_act``), and a batched law evaluation (one C call
+for many points, so 10^5 states cost milliseconds).
 """
 
 from __future__ import annotations
@@ -93,6 +94,31 @@ class HostFirmware:
         u = np.zeros(self.nu, dtype=self.dtype)
         code = self._lib.tmpc_step(self._state, self._ptr(yv), self._ptr(lv), self._ptr(u))
         return u.astype(float), STATUS_NAMES[code]
+
+    def act(self, stage: int, xhat: Any, y: Any, lam: Any) -> tuple[np.ndarray, np.ndarray, str]:
+        """One ``tmpc_act`` of the scheduled family (no state): ``(u, xhat_next, status)``,
+        as :meth:`tubempc.scheduled.ScheduledController.peek` at ``stage``. Values are passed
+        as they are (NaN and all); ``stage`` is passed unchecked (the C checks it).
+
+        Raises
+        ------
+        CodegenError
+            The firmware is of the tube family (it has no ``tmpc_act``), or a shape is wrong.
+        """
+        if not hasattr(self._lib, "tmpc_act"):
+            raise CodegenError("tmpc_act is the scheduled family's stage map; this firmware "
+                               "was exported from a tube design")
+        x = np.ascontiguousarray(np.asarray(xhat, dtype=self.dtype).reshape(-1))
+        yv = np.ascontiguousarray(np.asarray(y, dtype=self.dtype).reshape(-1))
+        lv = np.ascontiguousarray(np.asarray(lam, dtype=self.dtype).reshape(-1))
+        if x.shape != (self.nx,) or yv.shape != (self.ny,) or lv.shape != (self.nv,):
+            raise CodegenError(f"xhat must have shape ({self.nx},), y ({self.ny},) and lam "
+                               f"({self.nv},); got {x.shape}, {yv.shape} and {lv.shape}")
+        u = np.zeros(self.nu, dtype=self.dtype)
+        xn = np.zeros(self.nx, dtype=self.dtype)
+        code = self._lib.tmpc_act(ctypes.c_uint(int(stage)), self._ptr(x), self._ptr(yv),
+                                  self._ptr(lv), self._ptr(u), self._ptr(xn))
+        return u.astype(float), xn.astype(float), STATUS_NAMES[code]
 
     def law_many(self, stage: int, X: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``tmpc_law`` and ``tmpc_locate`` at every row of ``X`` (k, nx) in one C call.

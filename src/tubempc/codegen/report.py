@@ -16,7 +16,7 @@ import numpy as np
 
 from tubempc.codegen.build import AVR_HZ, build, missing_tools, run_loop, sizes
 from tubempc.codegen.emit import LoopScenario
-from tubempc.codegen.tables import CodegenError
+from tubempc.codegen.tables import SCHEDULED_FAMILY, CodegenError
 
 __all__ = ["TargetReport", "measure_target", "host_ns_per_step", "default_scenario",
            "format_report"]
@@ -47,7 +47,13 @@ class TargetReport:
 
 def default_scenario(design: Any, steps: int = 200, seed: int = 12345) -> LoopScenario:
     """Start at the mean of the stage-1 law's region vertices (inside its convex domain, so
-    feasible), with no initial estimation error."""
+    feasible), with no initial estimation error. Scheduled family: the mean of the vertices
+    of D_1, the set a feasible estimate starts in (the law's domain P_1 holds the vertex
+    points p_j, not the estimate)."""
+    if getattr(design, "kind", "") == SCHEDULED_FAMILY:
+        V = np.asarray(design.stages[0].domain.vertices, dtype=float)
+        x = tuple(float(v) for v in V.mean(axis=0))
+        return LoopScenario(xhat0=x, x0=x, steps=steps, seed=seed)
     sol = design.stages[0].law.solution
     V = np.vstack([np.asarray(r.vertices) for r in sol.regions])
     x = tuple(float(v) for v in V.mean(axis=0))

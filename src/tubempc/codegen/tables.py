@@ -9,6 +9,13 @@ loops (no per-stage code, no recursion) and every index fits a fixed integer typ
 The flattening keeps the order of everything the Python controller iterates over (tree nodes,
 the regions of a leaf, the rows of a region), because the firmware must mirror
 :meth:`tubempc.mpqp.PWASolution.evaluate` decision for decision.
+
+Two families are flattened (``FirmwareTables.family``, the design's ``kind``): the tube family
+(``offline-tube``: the law gives z = (xbar_0, ubar_0), one observer gain L_i and feedback K_i
+per stage) and the scheduled family (``scheduled-tube``, docs/theory.md "Scheduled tubes": the
+law kappa_i gives u directly, the observer gains L_j are per vertex). A scheduled law is stored
+as z = (0, u) with K_i = 0, so the composed law of :mod:`tubempc.codegen.compact`,
+F = G_u + K_i (I - G_x), is G_u exactly and both families share one table format.
 """
 
 from __future__ import annotations
@@ -27,10 +34,12 @@ from tubempc.tolerances import (
 )
 
 __all__ = ["CodegenError", "FirmwareTables", "firmware_tables", "region_tolerance",
-           "PRECISIONS"]
+           "PRECISIONS", "SCHEDULED_FAMILY"]
 
 #: Supported working precisions of the generated C.
 PRECISIONS = ("float32", "float64")
+#: The design kind of the scheduled family (tubempc.scheduled.design.KIND_SCHEDULED).
+SCHEDULED_FAMILY = "scheduled-tube"
 
 
 
@@ -60,8 +69,8 @@ class FirmwareTables:
     A: np.ndarray  # (nv, nx, nx)
     B: np.ndarray  # (nv, nx, nu)
     C: np.ndarray  # (nv, ny, nx)
-    L: np.ndarray  # (N, nx, ny)
-    K: np.ndarray  # (N, nu, nx)
+    L: np.ndarray  # (N, nx, ny) per stage; scheduled family: (nv, nx, ny) per vertex
+    K: np.ndarray  # (N, nu, nx); zeros in the scheduled family
     safe_input: np.ndarray  # (nu,)
     stage_root: np.ndarray  # (N,)
     stage_depth: np.ndarray  # (N,)
@@ -81,6 +90,7 @@ class FirmwareTables:
     simplex_tol32: float
     regions_per_stage: tuple[int, ...]
     region_stage: np.ndarray  # (regions,) 0-based stage of each region
+    family: str = "offline-tube"  # the design's kind: "offline-tube" or "scheduled-tube"
 
     @property
     def n_nodes(self) -> int:
@@ -116,15 +126,18 @@ def _law_solution(stage: Any, i: int) -> Any:
 
 
 def firmware_tables(design: Any) -> FirmwareTables:
-    """Flatten ``design`` (an :class:`OfflineTubeMPC` design) into :class:`FirmwareTables`.
+    """Flatten ``design`` (an :class:`OfflineTubeMPC` design or a
+    :class:`~tubempc.scheduled.ScheduledDesign`) into :class:`FirmwareTables`.
 
     Raises
     ------
     CodegenError
         If a stage's law is not explicit (the baseline) or a law's outputs are not
-        (xbar_0, ubar_0).
+        (xbar_0, ubar_0) (tube family) or u (scheduled family).
     """
     sysm = design.system
+    family = str(getattr(design, "kind", "offline-tube"))
+    scheduled = family == SCHEDULED_FAMILY
     nx, nu, ny, nv = sysm.nx, sysm.nu, sysm.ny, sysm.n_vertices
     stages = tuple(design.stages)
     if not stages:
@@ -152,6 +165,12 @@ def firmware_tables(design: Any) -> FirmwareTables:
             leaf_start.append(len(leaf_items))
         for r, reg in enumerate(regions):
             G, g = np.asarray(reg.gain, float), np.asarray(reg.offset, float)
+            if scheduled:  # kappa_i gives u: stored as z = (0, u), see the module docstring
+                if G.shape != (nu, nx) or g.shape != (nu,):
+                    raise CodegenError(
+                        f"stage {i} region {r}: a scheduled law must give u, gain of shape "
+                        f"({nu}, {nx}) and offset ({nu},); got {G.shape} and {g.shape}")
+                G, g = np.vstack([np.zeros((nx, nx)), G]), np.concatenate([np.zeros(nx), g])
             if G.shape != (nx + nu, nx) or g.shape != (nx + nu,):
                 raise CodegenError(
                     f"stage {i} region {r}: the law must give (xbar_0, ubar_0), gain of shape "
@@ -171,8 +190,10 @@ def firmware_tables(design: Any) -> FirmwareTables:
     tables = FirmwareTables(
         nx=nx, nu=nu, ny=ny, nv=nv, n_stages=len(stages),
         A=_ro(sysm.A), B=_ro(sysm.B), C=_ro(sysm.C),
-        L=_ro(np.stack([np.asarray(st.L, float).reshape(nx, ny) for st in stages])),
-        K=_ro(np.stack([np.asarray(st.K, float).reshape(nu, nx) for st in stages])),
+        L=_ro(np.asarray(design.observer_gains, float).reshape(nv, nx, ny) if scheduled else
+              np.stack([np.asarray(st.L, float).reshape(nx, ny) for st in stages])),
+        K=_ro(np.zeros((len(stages), nu, nx)) if scheduled else
+              np.stack([np.asarray(st.K, float).reshape(nu, nx) for st in stages])),
         safe_input=_ro(np.asarray(design.safe_input, float).reshape(nu)),
         stage_root=_ro(roots, np.int64), stage_depth=_ro(depths, np.int64),
         node_normals=_ro(np.vstack(normals)), node_offsets=_ro(np.concatenate(offsets)),
@@ -190,7 +211,8 @@ def firmware_tables(design: Any) -> FirmwareTables:
         region_tol32=max(max(tols), CODEGEN_FLOAT32_REGION_REL_TOL * scale),
         simplex_tol64=SIMPLEX_TOL, simplex_tol32=CODEGEN_FLOAT32_SIMPLEX_TOL,
         regions_per_stage=tuple(n_regions),
-        region_stage=_ro(np.repeat(np.arange(len(stages)), n_regions), np.int64))
+        region_stage=_ro(np.repeat(np.arange(len(stages)), n_regions), np.int64),
+        family=family)
     _check_consistency(tables)
     return tables
 
