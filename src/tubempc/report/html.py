@@ -17,6 +17,7 @@ from __future__ import annotations
 import html
 import io
 import re
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -181,6 +182,107 @@ def _stages_section(design: Any) -> str:
     return "\n".join(rows)
 
 
+@dataclass(frozen=True)
+class _Parts:
+    """What a design family contributes to the page: its stage table and figures."""
+
+    summary: str
+    stages_title: str
+    stages_html: str
+    figures: dict[str, tuple[str, Any]]
+    stage_figures: tuple[str, ...]
+    law_html: str
+    law_figures: tuple[str, ...]
+    domain_text: str
+    loop_caption: str
+
+
+def _tube_parts(design: Any, domain: list[Any]) -> _Parts:
+    from tubempc.report import figures
+
+    figs: dict[str, tuple[str, Any]] = {}
+    if design.system.nx == 2:
+        figs["sets"] = ("Constraint set X, the stage state regions, the terminal set and the "
+                        "domain of attraction of stage 1.", figures.sets_figure(design, domain))
+        figs["tubes"] = ("Estimation-error tubes St_i and control-error tubes Sb_i of every "
+                         "stage; the initial error set X0_err lies in St_1.",
+                         figures.tubes_figure(design))
+        solutions = [st.law.solution for st in design.stages
+                     if getattr(st.law, "solution", None) is not None]
+        if solutions:
+            figs["partition"] = ("The explicit law of every stage: its critical regions, one "
+                                 "colour a region.", figures.partition_figure(design, solutions))
+            figs["value"] = ("The optimal value of the stage-1 problem (white: outside the "
+                             "domain).", figures.value_figure(solutions[0]))
+
+    return _Parts(summary=repr(design), stages_title="gains, tubes, regions",
+                  stages_html=_stages_section(design), figures=figs,
+                  stage_figures=("tubes", "sets"), law_html="",
+                  law_figures=("partition", "value"),
+                  domain_text="Stage-1 domain (estimates from which the controller starts)",
+                  loop_caption="x (yellow), xhat (red), xbar (blue), tubes around them; "
+                               "inputs on the right.")
+
+
+def _scheduled_parts(design: Any, domain: list[Any]) -> _Parts:
+    """The scheduled family (docs/theory.md, "Scheduled tubes"): sets D_i, laws on P_i."""
+    from tubempc.report import scheduled_figures as sf
+
+    s = design.system
+    N = design.n_stages
+    figs: dict[str, tuple[str, Any]] = {}
+    if s.nx == 2:
+        figs["domains"] = ("The sets D_i of the observer state (D_1: the feasible starts "
+                           "xhat0) down to the terminal set D_N, inside (X ∩ bounds) ⊖ St.",
+                           sf.domains_figure(design))
+        figs["tubes"] = ("Estimation tubes St_i of every stage; X0_err lies in St_1.",
+                         sf.estimation_tubes_figure(design))
+        figs["partition"] = ("The explicit law kappa_i of every stage over its domain P_i = "
+                             "D_(i+1) ⊕ (-B U): its critical regions, one colour a region.",
+                             sf.law_partitions_figure(design))
+        figs["input"] = ("The stage-1 law u = kappa_1(p) over P_1 (applied at every vertex "
+                         "point p_j = A_j xhat + L_j nu and mixed with the measured lam).",
+                         sf.stage_input_figure(design))
+    rows = ["<table><tr><th>stage</th><th>regions</th><th>area D<sub>i</sub></th>"
+            "<th>area P<sub>i</sub></th><th>area St<sub>i</sub></th>"
+            "<th>constraints D<sub>i</sub></th></tr>"]
+    for st in design.stages:
+        area = ("-", "-", "-")
+        if s.nx == 2:
+            area = (f"{_area(st.domain):.4g}", f"{_area(st.law_domain):.4g}",
+                    f"{_area(st.estimation_tube):.4g}")
+        rows.append(f"<tr><td>{st.index}</td><td>{st.law.n_regions}</td><td>{area[0]}</td>"
+                    f"<td>{area[1]}</td><td>{area[2]}</td><td>{st.domain.A.shape[0]}</td>"
+                    "</tr>")
+    rows.append("</table>")
+    gains = ["<table><tr><th>vertex j</th><th class=l>L<sub>j</sub></th>"
+             "<th>|L<sub>j</sub>|<sub>2</sub></th></tr>"]
+    for j, Lj in enumerate(design.observer_gains):
+        gains.append(f"<tr><td>{j + 1}</td><td class=l><pre>{_matrix(Lj)}</pre></td>"
+                     f"<td>{np.linalg.norm(Lj, 2):.4f}</td></tr>")
+    gains.append("</table>")
+    M = N - design.horizon - 1
+    summary = (f"scheduled-tube design: {N} stages ({M} transient, horizon {design.horizon}, "
+               f"terminal), regions {[st.law.n_regions for st in design.stages]}, min "
+               f"certificate margin {design.min_margin:.3e}")
+    stages_html = ("<p>Per-vertex observer gains L<sub>j</sub> (the on-line law applies "
+                   "kappa_i at p_j = A_j xhat + L_j nu and mixes u = sum_j lam_j "
+                   "kappa_i(p_j)):</p>" + "".join(gains) + "".join(rows))
+    return _Parts(summary=summary, stages_title="observer gains, sets D_i, tubes, regions",
+                  stages_html=stages_html, figures=figs, stage_figures=("domains", "tubes"),
+                  law_html="<p>One explicit law a stage; the certificate checks every "
+                           "region (K-X, K-U) and the covering of P_i.</p>",
+                  law_figures=("partition", "input"),
+                  domain_text="Stage-1 set D_1 (estimates xhat0 from which the controller "
+                              "starts)",
+                  loop_caption="x (yellow), xhat (red), St_i around xhat (cyan), the sets "
+                               "D_i outlined; the applied input on the right.")
+
+
+#: design kind -> its page parts (default: the tube family's).
+_FAMILY_PARTS = {"scheduled-tube": _scheduled_parts}
+
+
 def build_report(design: Any, out: str | Path, *, x0: Any = None, xhat0: Any = None,
                  steps: int = 30, scenario: str = "random", seed: int = 0, fmt: str = "svg",
                  design_path: str | None = None) -> dict[str, Path]:
@@ -189,7 +291,8 @@ def build_report(design: Any, out: str | Path, *, x0: Any = None, xhat0: Any = N
     Parameters
     ----------
     design:
-        A :class:`~tubempc.control.Design`.
+        A :class:`~tubempc.control.Design` or a scheduled design (its page shows the sets
+        D_i, the per-stage law partitions over P_i and its certificate).
     out:
         The output folder (created).
     x0, xhat0:
@@ -209,16 +312,14 @@ def build_report(design: Any, out: str | Path, *, x0: Any = None, xhat0: Any = N
     """
     from tubempc._validation import as_vector
     from tubempc.control.report import MARGIN_CONVENTION
-    from tubempc.report import figures
     from tubempc.sim import LPVPlant, scenarios, simulate
-    from tubempc.sim.outputs import run_figure, run_summary
+    from tubempc.sim.outputs import family_notes, run_figure, run_summary
 
     if fmt not in FORMATS:
         raise DimensionError(f"--format must be one of {', '.join(FORMATS)}; got {fmt!r}")
-    kinds = {"constant": scenarios.Constant, "random": scenarios.RandomUniform,
-             "vertex": scenarios.VertexSwitching, "adversarial": scenarios.Adversarial}
-    if scenario not in kinds:
-        raise DimensionError(f"scenario must be one of {', '.join(kinds)}; got {scenario!r}")
+    if scenario not in scenarios.SCENARIO_NAMES:
+        raise DimensionError(f"scenario must be one of {', '.join(scenarios.SCENARIO_NAMES)}; "
+                             f"got {scenario!r}")
     if isinstance(steps, bool) or not isinstance(steps, int) or not 1 <= steps <= 100_000:
         raise DimensionError(f"--steps must be in 1..100000, got {steps!r}")
     out = Path(out)
@@ -231,28 +332,19 @@ def build_report(design: Any, out: str | Path, *, x0: Any = None, xhat0: Any = N
     x0 = xhat0.copy() if x0 is None else as_vector(x0, "--x0", sysm.nx)
     if not sysm.X.contains(x0):
         raise DimensionError(f"--x0 {x0.tolist()} is outside the state constraint set X")
-    result = simulate(LPVPlant(sysm), design.controller(xhat0), x0, xhat0, steps,
-                      kinds[scenario](sysm), rng=np.random.default_rng(seed))
+    controller = design.controller(xhat0)
+    result = simulate(LPVPlant(sysm), controller, x0, xhat0, steps,
+                      scenarios.scenario_for(scenario, design, controller),
+                      rng=np.random.default_rng(seed))
     run = run_summary(result, design.Q, design.R)
+    run.update(family_notes(design, result, xhat0))
 
-    figs: dict[str, tuple[str, Any]] = {}
-    if two_d:
-        figs["sets"] = ("Constraint set X, the stage state regions, the terminal set and the "
-                        "domain of attraction of stage 1.", figures.sets_figure(design, domain))
-        figs["tubes"] = ("Estimation-error tubes St_i and control-error tubes Sb_i of every "
-                         "stage; the initial error set X0_err lies in St_1.",
-                         figures.tubes_figure(design))
-        solutions = [st.law.solution for st in design.stages
-                     if getattr(st.law, "solution", None) is not None]
-        if solutions:
-            figs["partition"] = ("The explicit law of every stage: its critical regions, one "
-                                 "colour a region.", figures.partition_figure(design, solutions))
-            figs["value"] = ("The optimal value of the stage-1 problem (white: outside the "
-                             "domain).", figures.value_figure(solutions[0]))
+    parts = _FAMILY_PARTS.get(str(getattr(design, "kind", "")), _tube_parts)(design, domain)
+    figs: dict[str, tuple[str, Any]] = dict(parts.figures)
     figs["loop"] = (f"Closed loop from x0 = {np.round(x0, 4).tolist()}, xhat0 = "
-                    f"{np.round(xhat0, 4).tolist()}, {scenario} scenario (seed {seed}): x "
-                    "(yellow), xhat (red), xbar (blue), tubes around them; inputs on the "
-                    "right.", run_figure(result, title=f"{scenario} scenario, seed {seed}"))
+                    f"{np.round(xhat0, 4).tolist()}, {scenario} scenario (seed {seed}): "
+                    f"{parts.loop_caption}",
+                    run_figure(result, title=f"{scenario} scenario, seed {seed}"))
     out.mkdir(parents=True, exist_ok=True)
     written: dict[str, Path] = {}
     inline: dict[str, str] = {}
@@ -268,8 +360,14 @@ def build_report(design: Any, out: str | Path, *, x0: Any = None, xhat0: Any = N
         return (f"<figure id=fig-{name}>{inline[name]}<figcaption>{_esc(figs[name][0])}"
                 "</figcaption></figure>")
 
-    X_vol = float(sysm.X.volume) if sysm.nx <= 3 else float("nan")
+    X_vol = float(sysm.X.volume) if sysm.nx <= 3 and sysm.X.is_bounded else float("nan")
     ratio = area / X_vol if X_vol > 0 else float("nan")
+    if not sysm.X.is_bounded:
+        X_text = ("X is unbounded (no ratio to X); the tightened state region (X ∩ bounds) "
+                  f"⊖ St has measure {design.state_region.volume:.4g}, ratio <b>"
+                  f"{area / design.state_region.volume:.4g}</b>")
+    else:
+        X_text = f"X has measure {X_vol:.4g}; ratio to X <b>{ratio:.4g}</b>"
     cert_summary, cert_full = _certificate_rows(design)
     status = run["status_counts"]
     verdict = ("<span class=ok>every condition of Theorem 1 held</span>" if run["all_hold"]
@@ -278,20 +376,18 @@ def build_report(design: Any, out: str | Path, *, x0: Any = None, xhat0: Any = N
     title = f"tubempc design report{': ' + design_path if design_path else ''}"
     body = f"""
 <h1>{_esc(title)}</h1>
-<p class=note>{_esc(repr(design))}</p>
+<p class=note>{_esc(parts.summary)}</p>
 <h2>System</h2>
 {_system_section(design)}
-<h2>Stages: gains, tubes, regions</h2>
-{_stages_section(design)}
-{figure("tubes")}
-{figure("sets")}
+<h2>Stages: {_esc(parts.stages_title)}</h2>
+{parts.stages_html}
+{"".join(figure(name) for name in parts.stage_figures)}
 {"" if two_d else "<p class=note>The set figures are drawn for 2-state systems only.</p>"}
 <h2>Explicit law</h2>
-{figure("partition")}
-{figure("value")}
+{parts.law_html}
+{"".join(figure(name) for name in parts.law_figures)}
 <h2>Domain of attraction</h2>
-<p>Stage-1 domain (estimates from which the controller starts): {len(domain)} regions, measure
-{area:.4g}; X has measure {X_vol:.4g}; ratio to X <b>{ratio:.4g}</b>.</p>
+<p>{_esc(parts.domain_text)}: {len(domain)} region(s), measure {area:.4g}; {X_text}.</p>
 <h2>Certificate</h2>
 <p>{len(design.certificate)} inclusions certified by linear programs; min margin
 {design.min_margin:.3e}. Margins: {_esc(MARGIN_CONVENTION)}.</p>
