@@ -342,3 +342,36 @@ def test_qemu_cortex_m4_loop_matches_host_and_python(oscillator, tmp_path):
           f"vs Python |du| {du:.1e}, |dxhat| {dx:.1e}")
     assert du <= CODEGEN_SCHEDULED_FLOAT32_TOL and dx <= CODEGEN_SCHEDULED_FLOAT32_TOL
     assert np.all(run.per_step > 100)
+
+
+def test_codegen_command_reads_a_scheduled_design_and_reports_family_and_regions(
+        cstr, tmp_path, capsys):
+    """`tubempc codegen DESIGN --report --json` on a scheduled design file (the top-level
+    command, dispatched on the recorded kind)."""
+    import json
+
+    from tubempc.cli import main
+
+    needs("host")
+    path = cstr.save(tmp_path / "d" / "design.json")
+    target = "host" if missing_avr() else "avr"
+    assert main(["codegen", str(path), "--out", str(tmp_path / "fw"), "--target", target,
+                 "--steps", "30", "--report", "--json"]) == 0
+    first, rest = capsys.readouterr().out.split("\n", 1)
+    n_regions = sum(st.law.n_regions for st in cstr.stages)
+    assert "scheduled-tube" in first and f"{n_regions} regions" in first
+    reports = json.loads(rest)
+    for r in reports:
+        assert r["family"] == "scheduled-tube"
+        assert r["regions_per_stage"] == [st.law.n_regions for st in cstr.stages]
+        assert r["statuses"] == {"ok": 30}
+    if target == "avr":
+        avr = reports[1]
+        assert avr["matches_host"] and 0 < avr["flash_bytes"] < 32 * 1024
+        assert 0 < avr["ram_bytes"] < 2048
+
+
+def missing_avr() -> bool:
+    from tubempc.codegen.build import missing_tools
+
+    return bool(missing_tools("avr"))

@@ -24,7 +24,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         description="Generate portable C99 firmware of the on-line step of a saved design "
                     "(observer, stage schedule, explicit law, status, safe output), with a "
                     "Makefile for host, Cortex-M4F, Cortex-M3 and ATmega328P.")
-    p.add_argument("design", type=Path, help="a design.json written by Design.save")
+    p.add_argument("design", type=Path,
+                   help="a design.json written by Design.save or ScheduledDesign.save")
     p.add_argument("--target", choices=TARGETS, default="host",
                    help="default target of the generated Makefile (default host)")
     p.add_argument("--precision", choices=PRECISIONS, default="float32",
@@ -48,9 +49,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     """Export (and with ``--report`` build and measure) the firmware; returns 0."""
     from tubempc.codegen.report import default_scenario, format_report, measure_target
-    from tubempc.control import Design
+    from tubempc.control.storage import load_any_design
 
-    design = Design.load(args.design)
+    design = load_any_design(args.design)  # any family: dispatched on the recorded kind
     if not 1 <= int(args.steps) <= 100_000:
         raise CodegenError(f"--steps must be in 1..100000, got {args.steps}")
     sc: LoopScenario = default_scenario(design, steps=int(args.steps))
@@ -58,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
     result = export_c(design, args.out, target=args.target, precision=args.precision,
                       scenario=sc, layout=layout)
     t = result.tables
-    print(f"firmware written to {result.outdir} ({args.precision}, layout {layout}, "
+    print(f"firmware written to {result.outdir} ({t.family}, {args.precision}, layout {layout}, "
           f"{t.n_stages} stages, "
           f"{t.n_regions} regions, {result.compact.n_nodes} tree nodes, "
           f"{len(result.compact.law_f)} laws, {result.compact.n_hyperplanes} "
@@ -67,12 +68,12 @@ def run(args: argparse.Namespace) -> int:
         return 0
     dims = (t.nx, t.nu, t.ny, t.nv)
     targets = ["host"] + [args.target] if args.target != "host" else ["host"]
-    reports = [measure_target(result.outdir, "host", dims)]
+    reports = [measure_target(result.outdir, "host", dims, tables=t)]
     if args.target != "host":
         from tubempc.codegen.build import run_loop
 
         host_raw = run_loop(result.outdir, "host", dims).raw
-        reports.append(measure_target(result.outdir, args.target, dims, host_raw))
+        reports.append(measure_target(result.outdir, args.target, dims, host_raw, tables=t))
     if args.json:
         print(json.dumps([r.to_dict() for r in reports], indent=1))
     else:

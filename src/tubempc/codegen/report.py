@@ -1,7 +1,8 @@
 """Measure exported firmware: flash, RAM, instructions or cycles per step, host time per step.
 
-Used by ``tubempc codegen --report`` and ``benchmarks/embedded.py``. Every number says what it
-is: QEMU counts *instructions* (SysTick under ``-icount``; QEMU does not model cycles), simavr
+Used by ``tubempc codegen --report`` and ``benchmarks/embedded.py``. Each report states the
+design family (tube or scheduled) and the regions per stage; every number says what it is:
+QEMU counts *instructions* (SysTick under ``-icount``; QEMU does not model cycles), simavr
 counts exact ATmega328P *cycles*, the host benchmark measures wall-clock nanoseconds.
 """
 
@@ -16,7 +17,7 @@ import numpy as np
 
 from tubempc.codegen.build import AVR_HZ, build, missing_tools, run_loop, sizes
 from tubempc.codegen.emit import LoopScenario
-from tubempc.codegen.tables import SCHEDULED_FAMILY, CodegenError
+from tubempc.codegen.tables import SCHEDULED_FAMILY, CodegenError, FirmwareTables
 
 __all__ = ["TargetReport", "measure_target", "host_ns_per_step", "default_scenario",
            "format_report"]
@@ -40,6 +41,8 @@ class TargetReport:
     matches_host: bool | None = None
     steps: int | None = None
     statuses: dict[str, int] | None = None
+    family: str | None = None  # the design's kind: "offline-tube" or "scheduled-tube"
+    regions_per_stage: tuple[int, ...] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -77,16 +80,22 @@ def _counts(status: np.ndarray) -> dict[str, int]:
 
 
 def measure_target(outdir: str | Path, target: str, dims: tuple[int, int, int, int],
-                   host_raw: tuple[str, ...] | None = None) -> TargetReport:
-    """Build and run ``target``; a missing toolchain gives ``available=False`` and a note."""
+                   host_raw: tuple[str, ...] | None = None,
+                   tables: FirmwareTables | None = None) -> TargetReport:
+    """Build and run ``target``; a missing toolchain gives ``available=False`` and a note.
+    With the export's ``tables`` the report also states the family and the regions per
+    stage."""
+    what: dict[str, Any] = {} if tables is None else {
+        "family": tables.family, "regions_per_stage": tuple(tables.regions_per_stage)}
     missing = missing_tools(target)
     if missing:
-        return TargetReport(target, False, f"missing {', '.join(missing)} (make toolchains)")
+        return TargetReport(target, False, f"missing {', '.join(missing)} (make toolchains)",
+                            **what)
     if target == "host":
         run = run_loop(outdir, "host", dims)
         ns = host_ns_per_step(outdir)
         return TargetReport("host", True, "wall clock, -O2", unit="ns", per_step_median=ns,
-                            steps=len(run.raw), statuses=_counts(run.status))
+                            steps=len(run.raw), statuses=_counts(run.status), **what)
     run = run_loop(outdir, target, dims)
     sz = sizes(outdir, target)
     per = run.per_step if run.per_step is not None else np.zeros(0)
@@ -100,12 +109,19 @@ def measure_target(outdir: str | Path, target: str, dims: tuple[int, int, int, i
         per_step_median=float(np.median(per)) if per.size else None,
         per_step_max=float(per.max()) if per.size else None, us_at_16mhz_max=us,
         matches_host=None if host_raw is None else run.raw == host_raw, steps=len(run.raw),
-        statuses=_counts(run.status))
+        statuses=_counts(run.status), **what)
 
 
 def format_report(reports: list[TargetReport], header: str = "") -> str:
-    """A plain-text table of ``reports``."""
+    """A plain-text table of ``reports`` (after a line naming the family and the regions per
+    stage, when the reports carry them)."""
     lines = [header] if header else []
+    described = [r for r in reports if r.family is not None]
+    if described:
+        r0 = described[0]
+        per = list(r0.regions_per_stage or ())
+        lines.append(f"family {r0.family}: {len(per)} stages, {sum(per)} regions, regions per "
+                     f"stage {per}")
     lines.append(f"{'target':<10} {'flash B':>8} {'RAM B':>6} {'stack B':>7} {'per step':>22} "
                  f"{'max':>10} {'max @16MHz':>11} {'= host':>6}")
     for r in reports:
