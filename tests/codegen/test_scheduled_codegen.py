@@ -40,6 +40,10 @@ def cstr(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def oscillator():
+    return oscillator_design()
+
+
+def oscillator_design():
     """Not in the repository: x+ = [[1, 0.1], [-0.1 k, 0.95]] x + [0; 0.1] u + w, y = x_1 + v,
     stiffness k in {0.5, 1, 2}; L_j places the poles of A_j - L_j C at 0.5 and 0.6."""
     from scipy.signal import place_poles

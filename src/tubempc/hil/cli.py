@@ -1,4 +1,5 @@
-"""``tubempc hil --case case-3.1 --target cortex-m4 --out DIR``: arguments and implementation.
+"""``tubempc hil --case case-3.1 --target cortex-m4 --out DIR``: arguments and implementation;
+``tubempc hil --design DESIGN.json`` runs a scheduled design against its LPV plant instead.
 
 :mod:`tubempc.cli` registers it with ``add_parser(sub)`` and dispatches the
 ``hil`` command to :func:`run` (through :func:`tubempc.exitcodes.run_command`).
@@ -42,6 +43,12 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                    help="per-sample deadline (default: the pacing period)")
     p.add_argument("--stall-timeout", type=float, default=10.0, metavar="SECONDS",
                    help="stop the emulator after this long without a valid reply (default 10)")
+    p.add_argument("--design", type=Path, default=None, metavar="DESIGN",
+                   help="a scheduled-tube design file: run its firmware against the design's "
+                        "LPV plant and check the family's theorem at every sample (replaces "
+                        "--case; see tubempc.hil.scheduled)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="with --design: seed of the weights, noise and initial error")
     p.add_argument("--json", action="store_true", help="print summary.json")
     p.set_defaults(hil_run=run)
     return p
@@ -50,6 +57,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     """Run the loop; 0, or EXIT_VIOLATION when a constraint was violated or the firmware's
     trajectory left the float32 tolerance of the all-Python loop."""
+    if getattr(args, "design", None) is not None:
+        return _run_design(args)
     from tubempc.hil.runner import run_hil
 
     res = run_hil(args.case, args.target, args.out, steps=args.steps,
@@ -67,4 +76,29 @@ def run(args: argparse.Namespace) -> int:
               f"{s['max_deviation_x']:.2e} (x) / {s['max_deviation_u']:.2e} (u), "
               f"{s['constraint_violations']} constraint violations; written to {args.out}")
     ok = s["within_tolerance"] and s["constraint_violations"] == 0
+    return EXIT_OK if ok else EXIT_VIOLATION
+
+
+def _run_design(args: argparse.Namespace) -> int:
+    """``--design``: the scheduled loop; EXIT_VIOLATION on a theorem violation or a firmware
+    trajectory outside HIL_TRAJECTORY_TOL of the Python controller's."""
+    from tubempc.control.storage import load_any_design
+    from tubempc.hil.scheduled import run_hil_scheduled
+
+    design = load_any_design(args.design)
+    res = run_hil_scheduled(design, args.target, args.out,
+                            steps=100 if args.steps is None else args.steps, seed=args.seed,
+                            stall_timeout=args.stall_timeout)
+    s = res.summary
+    if args.json:
+        from tubempc._json import dumps
+
+        print(dumps(s))
+    else:
+        print(f"{s['family']} design on {s['target']}: {s['samples']} samples, "
+              f"{s['stages']} stages (regions per stage {s['regions_per_stage']}), "
+              f"{s['theorem_violations']} theorem violations, max deviation from the Python "
+              f"controller {s['max_deviation_u']:.2e} (u) / {s['max_deviation_xhat']:.2e} "
+              f"(xhat), statuses {s['statuses']}; written to {args.out}")
+    ok = s["within_tolerance"] and s["theorem_violations"] == 0
     return EXIT_OK if ok else EXIT_VIOLATION

@@ -209,7 +209,8 @@ def run_hil(case: str = "case-3.1", target: str = "cortex-m4", out: str | Path =
     files: dict[str, Path] = {"log": log.path, "emulator_log": outdir / "emulator.log", "elf": elf}
     if figures:
         files[fig] = _figure(cs, fig, title, case, target, runs, outdir)
-    summary = _summary(case, target, runs, attempts, last_rej, host_bad, deadline, steps)
+    summary = {"family": str(design.kind),
+               **_summary(case, target, runs, attempts, last_rej, host_bad, deadline, steps)}
     write_json(outdir / "summary.json", summary)
     files["summary"] = outdir / "summary.json"
     log.write(event="end", **{k: summary[k] for k in ("samples", "bad_frames_detected",

@@ -1,0 +1,232 @@
+"""Hardware-in-the-loop run of a scheduled design (issue 13): the firmware of the scheduled
+family in an emulated MCU against the design's own LPV plant.
+
+The plant is the polytopic model the design was certified for,
+
+    x+ = A(lam) x + B u + w,   y = C(lam) x + v,   w in W, v in V, lam on the simplex,
+
+with lam drawn at random (every fourth sample a vertex of the simplex) and w, v random convex
+combinations of the vertices of W and V, from x_0 = xhat_0 + e_0 with e_0 in the initial error
+set X0_err. ``u`` comes from the firmware (:func:`tubempc.hil.link.build_firmware`: the same
+export as ``tubempc codegen``, float32) over the emulated UART. The theorem of the family
+(docs/theory.md, "Scheduled tubes") is checked at every sample on what the firmware did: with
+stage i = min(k + 1, N), the firmware's estimate xhat_k lies in D_i, the error x_k - xhat_k in
+St_i, x_k in X, u_k in U, the status is ok and the firmware used stage i. Every failed check is
+a theorem violation (counted by kind in the summary). Beside it the Python reference
+:class:`~tubempc.scheduled.ScheduledController` is fed the same (y, lam), and the deviation of
+the firmware's u and xhat from it is reported against HIL_TRAJECTORY_TOL.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tubempc._json import write_json
+from tubempc.errors import CodegenError, DimensionError
+from tubempc.hil.link import Emulator, Faults, Link, build_firmware, missing_tools
+from tubempc.hil.protocol import Layout
+from tubempc.hil.runner import _Log, _log_attempts
+from tubempc.tolerances import HIL_TRAJECTORY_TOL
+
+__all__ = ["run_hil_scheduled", "ScheduledHILResult", "THEOREM_CHECKS"]
+
+#: The checks of every sample (docs/theory.md, "Scheduled tubes", Theorem 1), by name.
+THEOREM_CHECKS = ("xhat_in_D", "error_in_St", "x_in_X", "u_in_U", "status_ok", "stage")
+_TICKS_PER_INSTRUCTION = 25.6  # QEMU mps2 SysTick under -icount shift=10 (codegen.build)
+
+
+@dataclass(frozen=True)
+class ScheduledHILResult:
+    """What :func:`run_hil_scheduled` measured: ``summary`` (as written to summary.json), the
+    plant states ``x (T+1, n)``, the firmware's estimates ``xhat (T+1, n)`` (xhat_0 first),
+    inputs ``u (T, m)``, statuses and stages, the weights ``lam (T, J)``, the Python
+    controller's ``u_python`` and ``xhat_python``, the firmware's instruction counts (QEMU;
+    zeros on AVR), and the files written."""
+
+    summary: dict
+    x: np.ndarray
+    xhat: np.ndarray
+    u: np.ndarray
+    status: tuple[str, ...]
+    stage: np.ndarray
+    lam: np.ndarray
+    u_python: np.ndarray
+    xhat_python: np.ndarray
+    instructions: np.ndarray
+    files: dict
+
+
+def _convex(rng: np.random.Generator, V: np.ndarray) -> np.ndarray:
+    return rng.dirichlet(np.ones(V.shape[0])) @ V
+
+
+def _weights(rng: np.random.Generator, k: int, J: int) -> np.ndarray:
+    """Random weights, every fourth sample a vertex; rounded to float32 (what the link sends)
+    and renormalised in float64, so Python's SIMPLEX_TOL check sees what the firmware sees."""
+    lam = np.eye(J)[rng.integers(J)] if k % 4 == 3 else rng.dirichlet(np.ones(J))
+    lam = lam.astype(np.float32).astype(float)
+    return lam / lam.sum()
+
+
+def run_hil_scheduled(design: Any, target: str = "cortex-m4", out: str | Path = "hil-out", *,
+                      steps: int = 100, seed: int = 0, xhat0: Any = None,
+                      noise: float = 1.0, faults: Faults | None = None, reply_timeout: float = 0.05,
+                      stall_timeout: float = 10.0,
+                      on_connected: Any = None) -> ScheduledHILResult:
+    """Run a :class:`~tubempc.scheduled.ScheduledDesign` with its firmware in the loop.
+
+    Parameters
+    ----------
+    design:
+        The scheduled design (``kind == "scheduled-tube"``).
+    target:
+        ``"cortex-m4"`` (QEMU mps2-an386) or ``"avr"`` (ATmega328P in libsimavr).
+    out:
+        Output folder: ``hil-log.jsonl``, ``emulator.log``, ``summary.json``, ``firmware/``.
+    steps:
+        Samples.
+    seed:
+        Seed of the weights, disturbances, noise and initial error.
+    xhat0:
+        The initial estimate (default: the mean of the vertices of D_1); must lie in D_1.
+    noise:
+        w and v are drawn from ``noise`` W and ``noise`` V (1: the certified sets; larger
+        values leave them, and the theorem's checks must then report violations).
+    faults, reply_timeout, stall_timeout, on_connected:
+        As for :func:`tubempc.hil.run_hil`.
+
+    Raises
+    ------
+    DimensionError
+        Not a scheduled design, bad ``steps``, or ``xhat0`` outside D_1 (its margin named).
+    CodegenError
+        The toolchain is missing or the build failed.
+    EmulatorStalledError, EmulatorExitedError
+        The emulator stopped answering or died; the log is kept.
+    """
+    from tubempc.scheduled import KIND_SCHEDULED
+
+    if getattr(design, "kind", None) != KIND_SCHEDULED:
+        raise DimensionError(f"run_hil_scheduled needs a scheduled-tube design; got kind "
+                             f"{getattr(design, 'kind', type(design).__name__)!r} (tube "
+                             "designs run in the case-3 loop, tubempc.hil.run_hil)")
+    missing = missing_tools(target)
+    if missing:
+        raise CodegenError(f"cannot run HIL on {target}: missing {', '.join(missing)} "
+                           "(install them with `make toolchains`)")
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+        raise DimensionError(f"steps must be a positive integer; got {steps!r}")
+    s = design.system
+    D1 = design.stages[0].domain
+    start = (np.asarray(D1.vertices, float).mean(axis=0) if xhat0 is None
+             else np.asarray(xhat0, float).reshape(-1))
+    if start.shape != (s.nx,):
+        raise DimensionError(f"xhat0 must have shape ({s.nx},); got {start.shape}")
+    start = start.astype(np.float32).astype(float)  # the firmware's float32 estimate
+    if design.start_margin(start) < 0:
+        raise DimensionError(f"xhat0 = {start.tolist()} is not in D_1 (margin "
+                             f"{design.start_margin(start):.3e}): not a feasible start")
+    outdir = Path(out)
+    outdir.mkdir(parents=True, exist_ok=True)
+    elf = build_firmware(design, outdir / "firmware", target)
+    rng = np.random.default_rng(seed)
+    if not (isinstance(noise, (int, float)) and np.isfinite(noise) and noise >= 0):
+        raise DimensionError(f"noise must be a finite number >= 0; got {noise!r}")
+    W, V = (float(noise) * np.asarray(P.vertices, float) for P in (s.W, s.V))
+    E0 = np.asarray(design.initial_error.vertices, float)
+    x = start + _convex(rng, E0)
+    log = _Log(outdir / "hil-log.jsonl")
+    log.write(event="start", family=design.kind, target=target, steps=int(steps),
+              seed=int(seed), noise=float(noise), xhat0=start.tolist(), x0=x.tolist())
+    ctrl = design.controller(start)
+    N = design.n_stages
+    counts = dict.fromkeys(THEOREM_CHECKS, 0)
+    xs, xh, us, st, stg, lams, ups, xps, ins = [x], [start], [], [], [], [], [], [], []
+    link: Link | None = None
+    where: dict[str, Any] = {"k": -1, "logged": 0}
+    try:
+        with Emulator(elf, outdir / "emulator.log", target=target) as emu:
+            if on_connected is not None:
+                on_connected(emu)
+            link = Link(emu.sock, Layout(s.nx, s.nu, s.ny, s.n_vertices),
+                        reply_timeout=reply_timeout, stall_timeout=stall_timeout,
+                        faults=faults, emulator=emu)
+            link.init(start)
+            n0 = _log_attempts(log, link, 0, design.kind, -1, where)
+            xhat = start
+            for k in range(int(steps)):
+                where["k"] = k
+                i = min(k + 1, N)
+                stage = design.stages[i - 1]
+                lam = _weights(rng, k, s.n_vertices)
+                y = np.tensordot(lam, s.C, axes=1) @ x + _convex(rng, V)
+                rep = link.step(y, lam)
+                u = np.array(rep.u, dtype=float)
+                failed = [name for name, ok in (
+                    ("xhat_in_D", stage.domain.contains(xhat)),
+                    ("error_in_St", stage.estimation_tube.contains(x - xhat)),
+                    ("x_in_X", s.X.contains(x)), ("u_in_U", s.U.contains(u)),
+                    ("status_ok", rep.status_name == "ok"), ("stage", rep.stage == i))
+                    if not ok]
+                for name in failed:
+                    counts[name] += 1
+                u_py = ctrl.step(y, lam)
+                n0 = _log_attempts(log, link, n0, design.kind, k, where)
+                log.write(event="sample", k=k, stage=int(rep.stage), x=x.tolist(),
+                          xhat=xhat.tolist(), y=y.tolist(), lam=lam.tolist(), u=u.tolist(),
+                          status=rep.status_name, u_python=u_py.tolist(),
+                          xhat_next=rep.xhat.tolist(), xhat_python=ctrl.xhat.tolist(),
+                          instructions=rep.ticks / _TICKS_PER_INSTRUCTION, violations=failed)
+                x = np.tensordot(lam, s.A, axes=1) @ x + s.B[0] @ u + _convex(rng, W)
+                xhat = np.array(rep.xhat, dtype=float)
+                xs.append(x)
+                xh.append(xhat)
+                us.append(u)
+                st.append(rep.status_name)
+                stg.append(int(rep.stage))
+                lams.append(lam)
+                ups.append(u_py)
+                xps.append(ctrl.xhat)
+                ins.append(rep.ticks / _TICKS_PER_INSTRUCTION)
+    except BaseException as exc:
+        if link is not None:
+            _log_attempts(log, link, where["logged"], design.kind, int(where["k"]))
+        log.write(event="error", type=type(exc).__name__, message=str(exc), k=where["k"])
+        log.close()
+        raise
+    # the state the last step leads to must satisfy the theorem too
+    last = design.stages[min(int(steps) + 1, N) - 1]
+    counts["xhat_in_D"] += int(not last.domain.contains(xhat))
+    counts["error_in_St"] += int(not last.estimation_tube.contains(x - xhat))
+    counts["x_in_X"] += int(not s.X.contains(x))
+    arrays = [np.array(a, dtype=float) for a in (xs, xh, us, lams, ups, xps, ins)]
+    for a in arrays:
+        a.setflags(write=False)
+    X_a, XH_a, U_a, L_a, UP_a, XP_a, I_a = arrays
+    dev_u = float(np.max(np.abs(U_a - UP_a)))
+    dev_x = float(np.max(np.abs(XH_a[1:] - XP_a)))
+    summary = {
+        "family": design.kind, "target": target, "samples": int(steps), "seed": int(seed),
+        "noise": float(noise),
+        "stages": N, "regions_per_stage": [int(st_.law.n_regions) for st_ in design.stages],
+        "plant": "the design's LPV model (w in W, v in V, lam on the simplex)",
+        "theorem_violations": int(sum(counts.values())), "violations_by_check": counts,
+        "statuses": sorted(set(st)), "frames_sent": len(link.attempts),
+        "bad_frames_detected": int(link.firmware_rejected),
+        "max_deviation_u": dev_u, "max_deviation_xhat": dev_x,
+        "deviation_tolerance": HIL_TRAJECTORY_TOL,
+        "within_tolerance": bool(max(dev_u, dev_x) <= HIL_TRAJECTORY_TOL),
+        "instructions_per_step": None if target == "avr" else {
+            "max": float(I_a.max()), "mean": float(I_a.mean()),
+            "note": "QEMU -icount instruction counts, not cycles"}}
+    write_json(outdir / "summary.json", summary)
+    log.write(event="end", samples=int(steps), theorem_violations=summary["theorem_violations"])
+    log.close()
+    files = {"log": log.path, "emulator_log": outdir / "emulator.log", "elf": elf,
+             "summary": outdir / "summary.json"}
+    return ScheduledHILResult(summary, X_a, XH_a, U_a, tuple(st), np.array(stg), L_a, UP_a,
+                              XP_a, I_a, files)

@@ -1,0 +1,135 @@
+"""HIL of the scheduled family (issue 13): the firmware in QEMU (mps2-an386) or simavr
+(ATmega328P) against the design's LPV plant, the family's theorem checked at every sample.
+
+Designs: the reference case-1.2 CSTR design (read back through tubempc.load_design) and an
+oscillator that is not in the repository (the system of tests/codegen/test_scheduled_codegen.py,
+repeated here: tests/ is not a package). Skipped,
+naming `make toolchains`, where an emulator or compiler is missing.
+"""
+
+from __future__ import annotations
+
+import json
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from tubempc.errors import DimensionError
+from tubempc.hil import missing_tools, run_hil_scheduled
+from tubempc.tolerances import HIL_TRAJECTORY_TOL
+
+pytestmark = pytest.mark.embedded
+
+
+def oscillator_design():
+    """x+ = [[1, 0.1], [-0.1 k, 0.95]] x + [0; 0.1] u + w, y = x_1 + v, k in {0.5, 1, 2}."""
+    from scipy.signal import place_poles
+
+    from tubempc.scheduled import ScheduledTubeMPC
+    from tubempc.sets import Polytope
+    from tubempc.systems import LPVSystem
+
+    A = [np.array([[1.0, 0.1], [-0.1 * k, 0.95]]) for k in (0.5, 1.0, 2.0)]
+    C = [np.array([[1.0, 0.0]])] * 3
+    L = np.array([place_poles(a.T, C[0].T, [0.5, 0.6]).gain_matrix.T for a in A])
+    system = LPVSystem(A=A, B=[np.array([[0.0], [0.1]])] * 3, C=C,
+                       X=Polytope.box([-5, -5], [5, 5]), U=Polytope.box([-2], [2]),
+                       W=Polytope.box([-0.01, -0.01], [0.01, 0.01]),
+                       V=Polytope.box([-0.005], [0.005]))
+    return ScheduledTubeMPC.design(system, np.eye(2), 0.1,
+                                   Polytope.box([-0.02, -0.02], [0.02, 0.02]),
+                                   observer_gains=L, horizon=2, transient=3)
+
+
+def _needs(target):
+    missing = missing_tools(target)
+    if missing:
+        pytest.skip(f"HIL toolchain missing ({', '.join(missing)}): run `make toolchains`")
+
+
+@pytest.fixture(scope="module")
+def cstr_path(tmp_path_factory):
+    from tubempc.cases.designs import case_1_2_scheduled_design
+
+    return case_1_2_scheduled_design().save(tmp_path_factory.mktemp("cstr") / "design.json")
+
+
+@pytest.fixture(scope="module")
+def cstr(cstr_path):
+    from tubempc import load_design
+
+    return load_design(cstr_path)
+
+
+def _lines(path):
+    return [json.loads(line) for line in path.read_text().splitlines()]
+
+
+def test_scheduled_firmware_in_qemu_keeps_the_theorem(cstr, tmp_path):
+    _needs("cortex-m4")
+    res = run_hil_scheduled(cstr, "cortex-m4", tmp_path, steps=120, seed=3)
+    s = res.summary
+    print(json.dumps({k: s[k] for k in ("theorem_violations", "max_deviation_u",
+                                        "max_deviation_xhat", "instructions_per_step")}))
+    assert s["family"] == "scheduled-tube" and s["samples"] == 120
+    assert s["theorem_violations"] == 0 and set(s["violations_by_check"].values()) == {0}
+    assert s["statuses"] == ["ok"] and s["within_tolerance"]
+    assert s["regions_per_stage"] == [st.law.n_regions for st in cstr.stages]
+    # float32 firmware, not a copy of the float64 Python controller
+    assert 0 < s["max_deviation_u"] <= HIL_TRAJECTORY_TOL
+    assert list(res.stage[:9]) == list(range(1, 10)) and np.all(res.stage[8:] == 9)
+    assert np.any(res.lam.max(axis=1) == 1.0)  # vertex weights were sent too
+    for k, xh in enumerate(res.xhat[:-1]):  # the theorem, re-checked from the arrays
+        assert cstr.stages[min(k + 1, cstr.n_stages) - 1].domain.contains(xh)
+    assert s["instructions_per_step"]["max"] > 500
+    assert json.loads((tmp_path / "summary.json").read_text())["family"] == "scheduled-tube"
+    rows = _lines(tmp_path / "hil-log.jsonl")
+    assert rows[0]["event"] == "start" and rows[-1]["event"] == "end"
+    assert sum(r["event"] == "sample" for r in rows) == 120
+
+
+def test_the_theorem_checks_are_live(cstr, tmp_path):
+    """Disturbances 40 times W and V leave the certified sets: the checks must say so."""
+    _needs("cortex-m4")
+    res = run_hil_scheduled(cstr, "cortex-m4", tmp_path, steps=40, seed=3, noise=40.0)
+    s = res.summary
+    assert s["theorem_violations"] > 0, s["violations_by_check"]
+    assert s["violations_by_check"]["error_in_St"] > 0
+
+
+def test_oscillator_not_in_the_repo_in_qemu(tmp_path):
+    _needs("cortex-m4")
+    d = oscillator_design()
+    res = run_hil_scheduled(d, "cortex-m4", tmp_path, steps=60, seed=1)
+    s = res.summary
+    assert s["theorem_violations"] == 0 and s["statuses"] == ["ok"] and s["within_tolerance"]
+
+
+def test_scheduled_firmware_in_simavr_keeps_the_theorem(cstr, tmp_path):
+    _needs("avr")
+    res = run_hil_scheduled(cstr, "avr", tmp_path, steps=40, seed=4)
+    s = res.summary
+    assert s["target"] == "avr" and s["theorem_violations"] == 0
+    assert s["statuses"] == ["ok"] and s["within_tolerance"]
+
+
+def test_hil_command_with_a_scheduled_design(cstr_path, tmp_path, capsys):
+    _needs("cortex-m4")
+    from tubempc.cli import main
+
+    assert main(["hil", "--design", str(cstr_path), "--out", str(tmp_path / "o"),
+                 "--steps", "30", "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["family"] == "scheduled-tube" and s["samples"] == 30
+    assert s["theorem_violations"] == 0
+
+
+def test_bad_arguments_are_typed_errors(cstr, tmp_path):
+    _needs("cortex-m4")
+    with pytest.raises(DimensionError, match="scheduled-tube"):
+        run_hil_scheduled(SimpleNamespace(kind="offline-tube"), "cortex-m4", tmp_path)
+    with pytest.raises(DimensionError, match="not in D_1"):
+        run_hil_scheduled(cstr, "cortex-m4", tmp_path, xhat0=[1e3, 1e3])
+    with pytest.raises(DimensionError, match="steps"):
+        run_hil_scheduled(cstr, "cortex-m4", tmp_path, steps=0)
