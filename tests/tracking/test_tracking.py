@@ -197,3 +197,13 @@ def test_delta_is_the_scaled_terminal_set(case11_tracking):
     d = case11_tracking
     expect = scale_about(d.terminal_set, np.zeros(2), d.terminal_fraction)
     assert d.delta <= expect and expect <= d.delta
+
+
+@pytest.mark.slow
+def test_case_1_1_script_runs_clean(tmp_path, capsys):
+    from tubempc.tracking.case_1_1 import main
+
+    assert main(["--out", str(tmp_path), "--runs", "4"]) == 0
+    out = capsys.readouterr().out
+    assert "0 violations in 320 steps" in out
+    assert (tmp_path / "tracking-case-1-1.png").stat().st_size > 10_000
