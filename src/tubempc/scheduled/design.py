@@ -18,24 +18,30 @@ X ⊖ St (or inside a terminal region); St is a multi-vertex RPI set of the esti
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from tubempc.control.laws import ExplicitLaw
-from tubempc.errors import DimensionError, EmptySetError, InfeasibleDesignError
+from tubempc.errors import (
+    DimensionError,
+    EmptySetError,
+    InfeasibleDesignError,
+    NotConvergedError,
+)
 from tubempc.mpqp import MPQP
 from tubempc.scheduled.certificate import certify_scheduled, law_cover_gap
 from tubempc.scheduled.estimation import innovation_terms, stationary_tube, transient_tubes
-from tubempc.scheduled.sets import erode, law_domain, maximal_rci, one_step_set
+from tubempc.scheduled.sets import RCIResult, erode, law_domain, maximal_rci, one_step_set
 from tubempc.sets import InclusionCertificate, Polytope
 from tubempc.sets.certificates import require_all_hold
 from tubempc.systems import LPVSystem
 from tubempc.tolerances import SCHEDULED_COVER_TOL, SCHEDULED_SHRINK
 
-__all__ = ["ScheduledStage", "ScheduledDesign", "ScheduledTubeMPC", "KIND_SCHEDULED"]
+__all__ = ["ScheduledStage", "ScheduledDesign", "ScheduledTubeMPC", "KIND_SCHEDULED",
+           "ScheduledSets", "scheduled_sets", "design_from_sets", "compact_state_region"]
 
 KIND_SCHEDULED = "scheduled-tube"
 
@@ -200,14 +206,135 @@ def _stage_law(target: Polytope, domain: Polytope, B: np.ndarray, U: Polytope,
     return ExplicitLaw(problem.solve().restrict(np.arange(m)))
 
 
+@dataclass(frozen=True)
+class ScheduledSets:
+    """The set part of a scheduled design for fixed gains (no laws yet): what the synthesis
+    (:mod:`tubempc.scheduled.search`) scores before it pays for the explicit laws.
+
+    ``tubes[i - 1]`` is St_i and ``sets[i - 1]`` is D_i (i = 1..N); ``stationary`` is St,
+    ``region`` the tightened X ⊖ St, ``rci`` the result of :func:`maximal_rci` (D_N).
+    """
+
+    tubes: tuple[Polytope, ...]
+    sets: tuple[Polytope, ...]
+    stationary: Polytope
+    region: Polytope
+    rci: RCIResult
+
+
+def compact_state_region(system: LPVSystem, state_bounds: Polytope | None) -> Polytope:
+    """X ∩ state_bounds, which must be compact (the sets are computed inside it)."""
+    X = system.X if state_bounds is None else (system.X & state_bounds)
+    if not X.is_bounded:
+        raise DimensionError("X is unbounded: pass state_bounds (a polytope that makes "
+                             "X ∩ state_bounds compact)")
+    return X
+
+
+def scheduled_sets(system: LPVSystem, L: np.ndarray, initial_error: Polytope, X: Polytope,
+                   terminal_region: Polytope | None, horizon: int, transient: int, *,
+                   stationary: Polytope | None = None, rci: RCIResult | None = None,
+                   tubes: Sequence[Polytope] | None = None) -> ScheduledSets:
+    """St, the transient tubes St_1..St_M and the sets D_1..D_N (N = M + horizon + 1) for the
+    gains ``L`` (J, n, p); ``stationary``, ``rci`` and ``tubes`` (at least M transient tubes of
+    :func:`transient_tubes`, whose first M are those of M) may be passed in when already known
+    for these gains (St and D_N do not depend on M).
+
+    Raises
+    ------
+    InfeasibleDesignError
+        ``"T1-X"`` when X ⊖ St_i is empty, ``"RCI"`` when no robust control invariant set
+        exists in X ⊖ St, ``"S1"`` when D_1 is empty.
+    """
+    B = np.asarray(system.B[0], dtype=float)
+    A = [np.asarray(a, dtype=float) for a in system.A]
+    St = stationary_tube(system, L) if stationary is None else stationary
+    M = int(transient)
+    tubes = list(transient_tubes(system, L, initial_error, St, M) if tubes is None
+                 else tubes[:M])
+    if len(tubes) != M:
+        raise DimensionError(f"tubes must hold at least {M} transient tubes; got {len(tubes)}")
+    tubes += [St] * (int(horizon) + 1)  # N = transient + horizon + 1 stages
+
+    def tightened(S: Polytope) -> Polytope:
+        Xs = erode(X, [(np.eye(system.nx), S)], SCHEDULED_SHRINK)
+        if Xs.is_empty:
+            raise InfeasibleDesignError("X ⊖ St is empty", condition="T1-X")
+        return Xs
+
+    Xs = tightened(St)
+    if rci is None:
+        region = Xs if terminal_region is None else (Xs & terminal_region)
+        try:
+            rci = maximal_rci(region, A, B, system.U, innovation_terms(system, L, St))
+        except EmptySetError as exc:
+            raise InfeasibleDesignError(f"no robust control invariant set: {exc}",
+                                        condition="RCI") from exc
+        except NotConvergedError as exc:  # no certifiable D_N for these gains
+            raise InfeasibleDesignError(f"no certified robust control invariant set: {exc}",
+                                        condition="RCI") from exc
+    sets = [rci.set]
+    for S in reversed(tubes[:-1]):  # D_i = Pre_{St_i}(D_{i+1}), i = N-1..1
+        sets.append(one_step_set(law_domain(sets[-1], B, system.U), tightened(S), A,
+                                 innovation_terms(system, L, S)))
+    sets.reverse()
+    if sets[0].is_empty:
+        raise InfeasibleDesignError("the stage-1 set D_1 is empty", condition="S1", stage=1)
+    return ScheduledSets(tubes=tuple(tubes), sets=tuple(sets), stationary=St, region=Xs,
+                         rci=rci)
+
+
+def design_from_sets(system: LPVSystem, Q: np.ndarray, R: np.ndarray,
+                     initial_error: Polytope, L: np.ndarray, built: ScheduledSets,
+                     horizon: int, safe_input: Any = None,
+                     info: dict[str, Any] | None = None) -> ScheduledDesign:
+    """The explicit stage laws and the certificate on top of ``built`` (docs/theory.md):
+    raises InfeasibleDesignError (``"K-cover"`` or the failing certificate condition)."""
+    t0 = time.perf_counter()
+    from tubempc.synthesis import dlqr
+
+    B = np.asarray(system.B[0], dtype=float)
+    P = dlqr(system.A_nominal, B, Q, R)[1]
+    sets = built.sets
+    stages = []
+    for i, (D, S) in enumerate(zip(sets, built.tubes, strict=True), start=1):
+        target = sets[min(i, len(sets) - 1)]
+        dom = law_domain(target, B, system.U)
+        law = _stage_law(target, dom, B, system.U, P, R)
+        gap = law_cover_gap(law, dom)
+        if gap > SCHEDULED_COVER_TOL:
+            raise InfeasibleDesignError(f"the stage-{i} law covers only {1 - gap:.6f} of "
+                                        "its domain", condition="K-cover", margin=-gap,
+                                        stage=i)
+        stages.append(ScheduledStage(index=i, domain=D, law_domain=dom, law=law,
+                                     estimation_tube=S, L=L))
+    certificate = require_all_hold(
+        certify_scheduled(system, list(L), initial_error, stages), "scheduled")
+    safe = np.zeros(system.nu) if safe_input is None else np.asarray(safe_input, float)
+    if safe.shape != (system.nu,) or not system.U.contains(safe):
+        raise DimensionError(f"safe_input must be a point of U of shape ({system.nu},)")
+    out_info = dict(info or {})
+    out_info.update({"seconds": out_info.get("seconds", 0.0) + time.perf_counter() - t0,
+                     "rci_iterations": built.rci.iterations, "rci_gap": built.rci.gap,
+                     "regions": [s.law.n_regions for s in stages],
+                     "transient": len(stages) - int(horizon) - 1})
+    return ScheduledDesign(kind=KIND_SCHEDULED, system=system, Q=Q, R=R,
+                           horizon=int(horizon), initial_error=initial_error,
+                           observer_gains=L, estimation_tube=built.stationary,
+                           state_region=built.region, stages=tuple(stages), cost_P=P,
+                           certificate=certificate, safe_input=safe, info=out_info)
+
+
 class ScheduledTubeMPC:
     """Scheduled output-feedback tube MPC on the measured lambda (docs/theory.md)."""
 
     @staticmethod
     def design(system: LPVSystem, Q: Any, R: Any, initial_error: Polytope, *,
-               observer_gains: Any, state_bounds: Polytope | None = None,
+               observer_gains: Any = None, state_bounds: Polytope | None = None,
                terminal_region: Polytope | None = None, horizon: int = 0,
-               transient: int = 0, safe_input: Any = None) -> ScheduledDesign:
+               transient: int | None = None, safe_input: Any = None, starts: Any = None,
+               progress: Callable[[str], None] | None = None,
+               diagnose: bool = True) -> ScheduledDesign:
         """Design St, the robust controllable sets, one explicit law per stage and the
         certificate, all off-line.
 
@@ -221,7 +348,9 @@ class ScheduledTubeMPC:
         initial_error:
             X0_err (x_0 - xhat_0 lies in it); must lie in St_1.
         observer_gains:
-            L_j per vertex, (J, n, p), or one (n, p) gain.
+            L_j per vertex, (J, n, p), or one (n, p) gain; None (default): chosen by the
+            synthesis of :mod:`tubempc.scheduled.search` (LMI, Kalman and scaled candidates
+            scored by the stage-1 set D_1; docs/theory.md, "Scheduled tubes").
         state_bounds:
             A polytope intersected with X to make it compact (the sets are computed inside
             it; X may be unbounded, as the CSTR's). Required when X is unbounded.
@@ -234,15 +363,24 @@ class ScheduledTubeMPC:
         transient:
             M >= 0: stages 1..M use the transient estimation tubes St_1 = X0_err (inflated)
             ⊆ St_2 ⊆ ... (the error has not grown to St yet), so their sets D_i are larger;
-            N = M + n + 1 stages in all.
+            N = M + n + 1 stages in all. None (default): chosen by the synthesis (the
+            smallest M beyond which D_1 grows by less than 1 %).
         safe_input:
             The input returned on a non-ok step (default 0).
+        starts:
+            (n,) or (k, n) estimates xhat_0 the synthesis aims to make feasible starts (first
+            objective; ``info["start_feasible"]`` records whether it did).
+        progress:
+            Called with one line of text per candidate of the synthesis.
+        diagnose:
+            On a failed synthesis, find the largest noise scale that certifies (bisection).
 
         Raises
         ------
         InfeasibleDesignError
             When a set is empty (condition named) or a certificate margin is below
-            CERTIFICATE_MARGIN.
+            CERTIFICATE_MARGIN; from the synthesis, with ``feasible_scale`` (the largest
+            factor on W and V for which it certifies, None if none).
         """
         t0 = time.perf_counter()
         Q, R = _weights(Q, R, system)
@@ -251,62 +389,27 @@ class ScheduledTubeMPC:
             raise DimensionError(f"initial_error must be a non-empty Polytope in R^{system.nx}")
         if not isinstance(horizon, (int, np.integer)) or horizon < 0:
             raise DimensionError(f"horizon must be an integer >= 0; got {horizon!r}")
-        B = _common(system.B, "B")
+        _common(system.B, "B")
+        if transient is not None and (not isinstance(transient, (int, np.integer))
+                                      or isinstance(transient, bool) or transient < 0):
+            raise DimensionError(f"transient must be an integer >= 0 or None; got "
+                                 f"{transient!r}")
+        if progress is not None and not callable(progress):
+            raise DimensionError(f"progress must be callable or None; got "
+                                 f"{type(progress).__name__}")
+        X = compact_state_region(system, state_bounds)
+        if observer_gains is None or transient is None or starts is not None:
+            from tubempc.scheduled.search import search_scheduled
+
+            return search_scheduled(
+                system, Q, R, initial_error, X,
+                observer_gains=None if observer_gains is None else
+                _observer_gains(system, observer_gains),
+                terminal_region=terminal_region, horizon=int(horizon), transient=transient,
+                safe_input=safe_input, starts=starts, progress=progress, diagnose=diagnose)
         L = _observer_gains(system, observer_gains)
-        A = [np.asarray(a, dtype=float) for a in system.A]
-        from tubempc.synthesis import dlqr
-
-        P = dlqr(system.A_nominal, B, Q, R)[1]
-        St = stationary_tube(system, L)
-        X = system.X if state_bounds is None else (system.X & state_bounds)
-        if not X.is_bounded:
-            raise DimensionError("X is unbounded: pass state_bounds (a polytope that makes "
-                                 "X ∩ state_bounds compact)")
-        if not isinstance(transient, (int, np.integer)) or transient < 0:
-            raise DimensionError(f"transient must be an integer >= 0; got {transient!r}")
-        tubes = transient_tubes(system, L, initial_error, St, int(transient))
-        tubes += [St] * (int(horizon) + 1)  # N = transient + horizon + 1 stages
-
-        def tightened(S: Polytope) -> Polytope:
-            Xs = erode(X, [(np.eye(system.nx), S)], SCHEDULED_SHRINK)
-            if Xs.is_empty:
-                raise InfeasibleDesignError("X ⊖ St is empty", condition="T1-X")
-            return Xs
-
-        Xs = tightened(St)
-        region = Xs if terminal_region is None else (Xs & terminal_region)
-        try:
-            rci = maximal_rci(region, A, B, system.U, innovation_terms(system, L, St))
-        except EmptySetError as exc:
-            raise InfeasibleDesignError(f"no robust control invariant set: {exc}",
-                                        condition="RCI") from exc
-        sets = [rci.set]
-        for S in reversed(tubes[:-1]):  # D_i = Pre_{St_i}(D_{i+1}), i = N-1..1
-            sets.append(one_step_set(law_domain(sets[-1], B, system.U), tightened(S), A,
-                                     innovation_terms(system, L, S)))
-        sets.reverse()
-        if sets[0].is_empty:
-            raise InfeasibleDesignError("the stage-1 set D_1 is empty", condition="S1")
-        stages = []
-        for i, (D, S) in enumerate(zip(sets, tubes, strict=True), start=1):
-            target = sets[min(i, len(sets) - 1)]
-            dom = law_domain(target, B, system.U)
-            law = _stage_law(target, dom, B, system.U, P, R)
-            gap = law_cover_gap(law, dom)
-            if gap > SCHEDULED_COVER_TOL:
-                raise InfeasibleDesignError(f"the stage-{i} law covers only {1 - gap:.6f} of "
-                                            "its domain", condition="K-cover", margin=-gap)
-            stages.append(ScheduledStage(index=i, domain=D, law_domain=dom, law=law,
-                                         estimation_tube=S, L=L))
-        certificate = require_all_hold(
-            certify_scheduled(system, list(L), initial_error, stages), "scheduled")
-        safe = np.zeros(system.nu) if safe_input is None else np.asarray(safe_input, float)
-        if safe.shape != (system.nu,) or not system.U.contains(safe):
-            raise DimensionError(f"safe_input must be a point of U of shape ({system.nu},)")
-        info = {"seconds": time.perf_counter() - t0, "rci_iterations": rci.iterations,
-                "rci_gap": rci.gap, "regions": [s.law.n_regions for s in stages]}
-        return ScheduledDesign(kind=KIND_SCHEDULED, system=system, Q=Q, R=R,
-                               horizon=int(horizon), initial_error=initial_error,
-                               observer_gains=L, estimation_tube=St, state_region=Xs,
-                               stages=tuple(stages), cost_P=P, certificate=certificate,
-                               safe_input=safe, info=info)
+        built = scheduled_sets(system, L, initial_error, X, terminal_region, int(horizon),
+                               int(transient))
+        return design_from_sets(system, Q, R, initial_error, L, built, int(horizon),
+                                safe_input, info={"seconds": time.perf_counter() - t0,
+                                                  "observer": "given"})
