@@ -93,6 +93,8 @@ def _parser() -> argparse.ArgumentParser:
     r = sub.add_parser("reproduce", help="reproduce a case study of the report")
     r.add_argument("case", choices=sorted(CASES), help="the case study")
     r.add_argument("--out", type=Path, help="output folder (default out/CASE)")
+    r.add_argument("--format", default="png", choices=["png", "pdf", "svg"],
+                   help="format of the figure files (default png; pdf, svg for papers)")
 
     i = sub.add_parser("info", help="describe a saved design: sets, regions, certificate")
     i.add_argument("design", type=Path, help="a design.json")
@@ -247,7 +249,10 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     check_output_dir(out)
     progress = Progress(args.case)
     try:
-        written = module.reproduce(out, progress=progress)
+        from tubempc.cases.figures import figure_format
+
+        with figure_format(args.format):
+            written = module.reproduce(out, progress=progress)
     finally:
         progress.close()
     for name, path in written.items():
