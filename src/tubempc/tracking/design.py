@@ -321,36 +321,48 @@ class TrackingTubeMPC:
         certificate = require_all_hold(
             tuple(certify_sequence(tubes))
             + certify_tracking(system, last, K_f, steady, delta, theta_set), "tracking tube")
-        rows = output_rows(system.nx, system.nu, steady.n_theta, horizon)
-        built: list[TrackingStage] = []
-        info["law_seconds"] = []
-        for i, st in enumerate(tubes.stages, start=1):
-            problem = tracking_stage_problem(
-                system.A_nominal, system.B_nominal, Q, R, np.asarray(tubes.P_f), T, steady,
-                tubes.stages, shrunk(delta), theta_set, rng, horizon, i)
-            if np.any(problem.B[:, system.nx:] != 0.0):
-                # The argument for reference jumps: r may only enter the cost.
-                raise InfeasibleDesignError(f"stage {i}: the reference enters the constraints",
-                                            condition="TR-R", stage=i)
-            report = None if progress is None else (
-                lambda regions, pending, i=i: progress(stage=i, regions=regions,
-                                                       pending=pending))
-            t1 = time.perf_counter()
-            solution = problem.solve(progress=report)
-            info["law_seconds"].append(time.perf_counter() - t1)
-            built.append(TrackingStage(index=i, L=np.asarray(st.L), K=np.asarray(st.K),
-                                       estimation_tube=st.estimation_tube,
-                                       control_tube=st.control_tube,
-                                       state_region=st.state_region,
-                                       input_region=st.input_region,
-                                       outer_region=st.outer_region,
-                                       law=ExplicitLaw(solution.restrict(rows))))
-        info["regions"] = [st.law.n_regions for st in built]
-        info["theta_vertices"] = np.asarray(theta_set.vertices).tolist()
-        return TrackingDesign(
-            kind=KIND_TRACKING, system=system, Q=Q, R=R, offset_weight=T, horizon=horizon,
-            initial_error=tubes.initial_error, steady=steady, reference_range=rng,
-            stages=tuple(built), terminal_set=tubes.terminal_set, P_f=np.asarray(tubes.P_f),
-            K_f=K_f, terminal_fraction=float(alpha), delta=delta, theta_set=theta_set,
-            template=np.asarray(tubes.template), certificate=certificate, safe_input=safe,
-            info=info)
+        return _assemble(system, tubes, Q, R, T, horizon, steady, rng, float(alpha), delta,
+                         theta_set, certificate, safe, info, progress)
+
+
+def _assemble(system: LPVSystem, tubes: Any, Q: np.ndarray, R: np.ndarray, T: np.ndarray,
+              horizon: int, steady: SteadyStateMap, rng: Polytope, alpha: float,
+              delta: Polytope, theta_set: Polytope,
+              certificate: tuple[InclusionCertificate, ...], safe: np.ndarray,
+              info: dict[str, Any], progress: Callable[..., None] | None) -> TrackingDesign:
+    """The explicit laws and the design object; :meth:`TrackingTubeMPC.design` calls it only
+    after every condition of ``certificate`` holds."""
+    K_f = np.asarray(tubes.K_f, dtype=float)
+    rows = output_rows(system.nx, system.nu, steady.n_theta, horizon)
+    built: list[TrackingStage] = []
+    info["law_seconds"] = []
+    for i, st in enumerate(tubes.stages, start=1):
+        problem = tracking_stage_problem(
+            system.A_nominal, system.B_nominal, Q, R, np.asarray(tubes.P_f), T, steady,
+            tubes.stages, shrunk(delta), theta_set, rng, horizon, i)
+        if np.any(problem.B[:, system.nx:] != 0.0):
+            # The argument for reference jumps: r may only enter the cost.
+            raise InfeasibleDesignError(f"stage {i}: the reference enters the constraints",
+                                        condition="TR-R", stage=i)
+        report = None if progress is None else (
+            lambda regions, pending, i=i: progress(stage=i, regions=regions,
+                                                   pending=pending))
+        t1 = time.perf_counter()
+        solution = problem.solve(progress=report)
+        info["law_seconds"].append(time.perf_counter() - t1)
+        built.append(TrackingStage(index=i, L=np.asarray(st.L), K=np.asarray(st.K),
+                                   estimation_tube=st.estimation_tube,
+                                   control_tube=st.control_tube,
+                                   state_region=st.state_region,
+                                   input_region=st.input_region,
+                                   outer_region=st.outer_region,
+                                   law=ExplicitLaw(solution.restrict(rows))))
+    info["regions"] = [st.law.n_regions for st in built]
+    info["theta_vertices"] = np.asarray(theta_set.vertices).tolist()
+    return TrackingDesign(
+        kind=KIND_TRACKING, system=system, Q=Q, R=R, offset_weight=T, horizon=horizon,
+        initial_error=tubes.initial_error, steady=steady, reference_range=rng,
+        stages=tuple(built), terminal_set=tubes.terminal_set, P_f=np.asarray(tubes.P_f),
+        K_f=K_f, terminal_fraction=alpha, delta=delta, theta_set=theta_set,
+        template=np.asarray(tubes.template), certificate=certificate, safe_input=safe,
+        info=info)
