@@ -119,7 +119,9 @@ def _line_of(text: str, key: str, section: str | None = None) -> int | None:
     """The 1-based line where ``key`` is assigned (inside ``section`` if given)."""
     current = None
     pattern = re.compile(rf"^\s*{re.escape(key)}\s*=")
-    header = re.compile(r"^\s*\[([^\]]+)\]")
+    # a table header is a whole line "[name]" (the continuation lines of a multi-line
+    # array, "  [[0.1, 0.2], ...", are not)
+    header = re.compile(r"^\s*\[\s*([A-Za-z0-9_.\-]+)\s*\]\s*(#.*)?$")
     for number, line in enumerate(text.splitlines(), start=1):
         m = header.match(line)
         if m:
