@@ -265,7 +265,7 @@ def test_c_law_matches_the_online_qp(oscillator, host_fw):
     assert n == 200 * oscillator.n_stages
 
 
-def test_export_refuses_nothing_it_should_not_and_names_the_family(cstr, tmp_path):
+def test_export_names_the_family_in_the_header_and_readme(cstr, tmp_path):
     res = export_c(cstr, tmp_path / "fw", precision="float32")
     head = (tmp_path / "fw" / "tubempc.h").read_text()
     assert "family scheduled-tube" in head and "#define TMPC_FAMILY_SCHEDULED 1" in head
@@ -379,3 +379,65 @@ def missing_avr() -> bool:
     from tubempc.codegen.build import missing_tools
 
     return bool(missing_tools("avr"))
+
+
+@pytest.mark.parametrize("name", ["cstr", "oscillator"])
+def test_sanitized_builds_agree_with_the_ctypes_build(designs, host_fw, name):
+    """ASan + UBSan: the fuzz driver (random bytes, NaN/Inf/huge values and valid inputs) and
+    the closed loop of the scheduled step, bit for bit against the optimised builds."""
+    import subprocess
+
+    from tubempc.codegen.build import build
+
+    needs("sanitize")
+    d = designs[name]
+    s = d.system
+    fw, res = host_fw(name, "float32")
+    bdir = build(res.outdir, "sanitize")
+    rng = np.random.default_rng(23)
+    width = s.ny + s.n_vertices
+    recs = rng.integers(0, 256, size=(2000, 4 * width), dtype=np.uint8).view(np.float32).copy()
+    specials = np.array([np.nan, np.inf, -np.inf, 1e30, 0.0, 1.0, 3e38], dtype=np.float32)
+    mask = rng.random(recs.shape) < 0.3
+    recs[mask] = rng.choice(specials, size=int(mask.sum()))
+    valid = rng.random(len(recs)) < 0.5
+    mid = np.asarray(d.stages[0].domain.vertices).mean(0)
+    y_ok = np.tensordot(np.full(s.n_vertices, 1 / s.n_vertices), s.C, axes=1) @ mid
+    recs[valid] = np.hstack([y_ok + rng.normal(0, 0.01, (int(valid.sum()), s.ny)),
+                             rng.dirichlet(np.ones(s.n_vertices), int(valid.sum()))])
+    proc = subprocess.run([str(bdir.resolve() / "fuzz")], input=recs.tobytes(),
+                          capture_output=True, timeout=120, check=False)
+    assert proc.returncode == 0, proc.stderr.decode()[-2000:]
+    assert b"runtime error" not in proc.stderr and b"AddressSanitizer" not in proc.stderr
+    lines = proc.stdout.decode().splitlines()
+    assert len(lines) == len(recs)
+    fw.reset(np.zeros(s.nx))
+    codes = {"ok": 0, "infeasible": 1, "bad_input": 2}
+    for rec, line in zip(recs, lines, strict=True):
+        u, status = fw.step(rec[:s.ny], rec[s.ny:])
+        f = line.split()
+        assert int(f[0]) == codes[status] and int(f[1]) == fw.stage
+        u_bits = np.frombuffer(bytes.fromhex(f[2])[::-1], dtype=np.float32)[0]
+        assert np.array_equal(np.array(u_bits, float), u[0], equal_nan=True)
+    assert {int(ln.split()[0]) for ln in lines} >= {0, 2}
+    host = run_loop(res.outdir, "host", (s.nx, s.nu, s.ny, s.n_vertices))
+    proc = subprocess.run([str(bdir.resolve() / "loop")], capture_output=True, text=True,
+                          timeout=120, check=False)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert tuple(ln.strip() for ln in proc.stdout.splitlines() if ln.startswith("S ")) == host.raw
+
+
+def test_the_report_states_family_flash_ram_and_regions_per_stage():
+    from tubempc.codegen.report import TargetReport, format_report
+
+    per = (7, 6, 5)
+    reports = [TargetReport("host", True, unit="ns", per_step_median=250.0,
+                            family="scheduled-tube", regions_per_stage=per),
+               TargetReport("avr", True, flash_bytes=6832, ram_bytes=38, stack_bytes=180,
+                            unit="cycles", per_step_median=88000.0, per_step_max=95000.0,
+                            us_at_16mhz_max=5937.5, matches_host=True,
+                            family="scheduled-tube", regions_per_stage=per)]
+    text = format_report(reports)
+    assert "family scheduled-tube: 3 stages, 18 regions, regions per stage [7, 6, 5]" in text
+    avr = text.splitlines()[-1].split()
+    assert avr[:4] == ["avr", "6832", "38", "180"] and avr[-1] == "yes"

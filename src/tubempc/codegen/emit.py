@@ -478,7 +478,11 @@ int main(void)
 
 
 def _default_scenario(design: Any) -> LoopScenario:
+    """The origin; for the scheduled family the mean of D_1's vertices (a feasible start)."""
     nx = design.system.nx
+    if getattr(design, "kind", "") == SCHEDULED_FAMILY:
+        x = tuple(float(v) for v in np.asarray(design.stages[0].domain.vertices).mean(axis=0))
+        return LoopScenario(xhat0=x, x0=x)
     return LoopScenario(xhat0=(0.0,) * nx, x0=(0.0,) * nx)
 
 
