@@ -144,7 +144,7 @@ SCENARIOS = {"random": RandomUniform, "switching": VertexSwitching, "adversarial
 def test_recursive_feasibility_under_random_reference_jumps(case11_tracking, scenario):
     d = case11_tracking
     rng = np.random.default_rng({"random": 1, "switching": 2, "adversarial": 3}[scenario])
-    runs = 4 if scenario == "adversarial" else 12
+    runs = 10 if scenario == "adversarial" else 40
     for _ in range(runs):
         xhat0 = _start(d, rng)
         error = rng.uniform(-0.5, 0.5, 2)
@@ -173,12 +173,11 @@ def test_coupled_system_tracks_with_mismatch_at_the_steady_state(coupled_trackin
     for j, r in enumerate(levels):
         k = (j + 1) * length - 1
         assert abs(thetas[k, 0] - d.closest_admissible([r])[0]) < 1e-3
-    for _ in range(10):
+    for _ in range(30):
         from .loops import random_start
 
         xhat0 = random_start(d, rng, ([-3.0, -3.0], [3.0, 3.0]))
-        ref = rng.uniform(-12.0, 12.0, size=(50, 1)).repeat(1, axis=0)
-        ref = np.repeat(ref[::10], 10, axis=0)
+        ref = np.repeat(rng.uniform(-12.0, 12.0, size=(5, 1)), 10, axis=0)
         run(d, xhat0, rng.uniform(-0.05, 0.05, 2), ref, 50, RandomUniform(d.system), rng=rng)
 
 
@@ -207,3 +206,23 @@ def test_case_1_1_script_runs_clean(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "0 violations in 320 steps" in out
     assert (tmp_path / "tracking-case-1-1.png").stat().st_size > 10_000
+
+
+def test_more_tracked_outputs_than_steady_state_dimensions():
+    """y_r = x (nr = 2) on case 1.1, whose steady states are (theta, 0): a reference with
+    r2 != 0 is unreachable in r2, and the closest admissible steady state is theta = r1."""
+    from tubempc.cases import designs
+    from tubempc.tracking import TrackingTubeMPC
+
+    tubes = designs.case_1_1_tubes()
+    d = TrackingTubeMPC.design(tubes.system, np.eye(2), [[0.01]],
+                               reference_range=Polytope.box([-30.0, -2.0], [3.0, 2.0]),
+                               offset_weight=np.eye(2), tubes=tubes, horizon=10)
+    np.testing.assert_allclose(d.steady.G, [[1.0], [0.0]], atol=1e-12)
+    assert d.closest_admissible([-5.0, 1.5])[0] == pytest.approx(-5.0, abs=1e-9)
+    assert d.feasible([-3.0, -8.0]) and not d.feasible([-49.9, -20.0])
+    ref = np.repeat([[-5.0, 1.5], [-15.0, -2.0]], 40, axis=0)
+    chk = run(d, np.array([-3.0, -8.0]), np.array([0.4, -0.4]), ref, 80,
+              RandomUniform(d.system), rng=4)
+    th = np.array(chk.loop.thetas)[:, 0]
+    assert abs(th[39] + 5.0) < 1e-3 and abs(th[79] + 15.0) < 1e-3

@@ -149,6 +149,17 @@ class TrackingDesign:
                                         condition="TR-X")
         return np.asarray(x)
 
+    def feasible(self, xhat: Any, stage: int = 1) -> bool:
+        """Whether the stage problem is feasible at the estimate ``xhat`` (for every reference
+        of the range alike: r enters only the cost)."""
+        from tubempc._validation import as_vector
+
+        x = as_vector(xhat, "xhat", self.system.nx)
+        if not 1 <= int(stage) <= self.n_stages:
+            raise DimensionError(f"stage must be in 1..{self.n_stages}, got {stage}")
+        r = np.asarray(self.reference_range.interior_point(), dtype=float)
+        return self.stages[int(stage) - 1].law.evaluate(np.concatenate([x, r])) is not None
+
     def to_tube_sequence(self) -> TubeSequence:
         """The tube part as a :class:`~tubempc.tubes.TubeSequence` (for its certificate)."""
         stages = tuple(TubeStage(index=st.index, L=st.L, K=st.K,

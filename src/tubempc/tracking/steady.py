@@ -100,7 +100,12 @@ def steady_state_map(A_nominal: np.ndarray, B_nominal: np.ndarray,
     scale = max(1.0, float(np.max(np.abs(np.vstack([Mx, Mu])))))
     Mx = np.where(np.abs(Mx) <= RANK_REL_TOL * scale, 0.0, Mx)
     Mu = np.where(np.abs(Mu) <= RANK_REL_TOL * scale, 0.0, Mu)
-    E, G = E.copy(), np.array(G, dtype=float)
+    E = E.copy()
+    G = E @ Mx
+    if G.shape[0] != G.shape[1]:
+        # orient each basis vector so that its largest tracked component is positive
+        sign = np.sign(G[np.argmax(np.abs(G), axis=0), np.arange(G.shape[1])])
+        Mx, Mu, G = Mx * sign, Mu * sign, G * sign
     for a in (Mx, Mu, E, G):
         a.setflags(write=False)
     return SteadyStateMap(Mx=Mx, Mu=Mu, tracked=E, G=G)
