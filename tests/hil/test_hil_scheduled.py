@@ -133,3 +133,22 @@ def test_bad_arguments_are_typed_errors(cstr, tmp_path):
         run_hil_scheduled(cstr, "cortex-m4", tmp_path, xhat0=[1e3, 1e3])
     with pytest.raises(DimensionError, match="steps"):
         run_hil_scheduled(cstr, "cortex-m4", tmp_path, steps=0)
+
+
+def test_link_faults_do_not_change_what_the_firmware_does(cstr, tmp_path):
+    """Bit flips, truncations, dropped and corrupted replies on the scheduled layout (2 outputs,
+    4 weights): every bad frame is rejected, no sample is stepped twice, the run is the clean
+    run."""
+    _needs("cortex-m4")
+    from tubempc.hil import Faults
+
+    clean = run_hil_scheduled(cstr, "cortex-m4", tmp_path / "clean", steps=40, seed=6)
+    faults = Faults(flip=0.3, truncate=0.05, drop=0.05, drop_reply=0.1, corrupt_reply=0.05,
+                    seed=2)
+    res = run_hil_scheduled(cstr, "cortex-m4", tmp_path / "faulty", steps=40, seed=6,
+                            faults=faults, reply_timeout=0.02)
+    s = res.summary
+    assert s["frames_sent"] > 41 and s["bad_frames_detected"] > 0
+    assert s["theorem_violations"] == 0 and s["statuses"] == ["ok"]
+    np.testing.assert_array_equal(res.u, clean.u)  # same firmware steps, bit for bit
+    np.testing.assert_array_equal(res.xhat, clean.xhat)
