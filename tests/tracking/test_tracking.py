@@ -22,7 +22,7 @@ def _names(design):
 def test_certificate_holds_with_every_condition_named(which, request):
     d = request.getfixturevalue(which)
     assert {"E0", "E1", "E2", "C1", "C2", "T1-X", "T1-U", "F1-X", "F1-U", "F1-inv", "TR-inv",
-            "TR-X", "TR-U", "TR-SS"} <= _names(d)
+            "TR-0", "TR-X", "TR-U", "TR-SS"} <= _names(d)
     assert sum(c.name == "TR-SS" for c in d.certificate) == d.system.n_vertices
     assert all(c.margin >= CERTIFICATE_MARGIN for c in d.certificate), \
         min(d.certificate, key=lambda c: c.margin)

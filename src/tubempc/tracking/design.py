@@ -197,6 +197,8 @@ def certify_tracking(system: LPVSystem, stage_N: Any, K_f: np.ndarray, steady: S
     """The tracking conditions of docs/theory.md ("Tracking") as LP margins.
 
     TR-inv: (Abar + Bbar K_f) Delta ⊆ Delta shrunk by CONSTRAINT_SHRINK (the posed set).
+    TR-0:   0 ⊆ Delta posed, the margin being the radius of a ball about 0 inside it (the
+            convergence argument moves theta by a small step inside that ball).
     TR-X:   Mx Theta_s ⊕ Delta ⊆ Xbar_N.   TR-U: Mu Theta_s ⊕ K_f Delta ⊆ Ubar_N.
     TR-SS (every vertex j): (A_j + B_j K_N) Sb_N ⊕ [(A_j - Abar) Mx + (B_j - Bbar) Mu] Theta_s
             ⊕ L_N C_j St_N ⊕ L_N V ⊆ Sb_N: the stationary control tube holds the model
@@ -208,6 +210,8 @@ def certify_tracking(system: LPVSystem, stage_N: Any, K_f: np.ndarray, steady: S
     out = [
         InclusionCertificate("TR-inv", inclusion_margin(shrunk(delta), [(A_K, delta)]),
                              None, None, "(Abar + Bbar K_f) Delta ⊆ Delta (posed)"),
+        InclusionCertificate("TR-0", inclusion_margin(shrunk(delta), [np.zeros(n)]), None,
+                             None, "0 in the interior of Delta (posed): the offset lemma"),
         InclusionCertificate("TR-X", inclusion_margin(
             stage_N.state_region, [(steady.Mx, theta_set), (np.eye(n), delta)]), None, None,
             "Mx Theta_s + Delta ⊆ Xbar_N"),
