@@ -84,6 +84,8 @@ def test_scheduled_firmware_in_qemu_keeps_the_theorem(cstr, tmp_path):
         assert cstr.stages[min(k + 1, cstr.n_stages) - 1].domain.contains(xh)
     assert s["instructions_per_step"]["max"] > 500
     assert json.loads((tmp_path / "summary.json").read_text())["family"] == "scheduled-tube"
+    assert res.files["figure"] == tmp_path / "hil-scheduled.png"
+    assert res.files["figure"].stat().st_size > 10_000
     rows = _lines(tmp_path / "hil-log.jsonl")
     assert rows[0]["event"] == "start" and rows[-1]["event"] == "end"
     assert sum(r["event"] == "sample" for r in rows) == 120

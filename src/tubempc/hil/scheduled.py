@@ -75,7 +75,7 @@ def _weights(rng: np.random.Generator, k: int, J: int) -> np.ndarray:
 def run_hil_scheduled(design: Any, target: str = "cortex-m4", out: str | Path = "hil-out", *,
                       steps: int = 100, seed: int = 0, xhat0: Any = None,
                       noise: float = 1.0, faults: Faults | None = None, reply_timeout: float = 0.05,
-                      stall_timeout: float = 10.0,
+                      stall_timeout: float = 10.0, figures: bool = True,
                       on_connected: Any = None) -> ScheduledHILResult:
     """Run a :class:`~tubempc.scheduled.ScheduledDesign` with its firmware in the loop.
 
@@ -86,7 +86,8 @@ def run_hil_scheduled(design: Any, target: str = "cortex-m4", out: str | Path = 
     target:
         ``"cortex-m4"`` (QEMU mps2-an386) or ``"avr"`` (ATmega328P in libsimavr).
     out:
-        Output folder: ``hil-log.jsonl``, ``emulator.log``, ``summary.json``, ``firmware/``.
+        Output folder: ``hil-log.jsonl``, ``emulator.log``, ``summary.json``, ``firmware/``,
+        ``hil-scheduled.png``.
     steps:
         Samples.
     seed:
@@ -96,6 +97,10 @@ def run_hil_scheduled(design: Any, target: str = "cortex-m4", out: str | Path = 
     noise:
         w and v are drawn from ``noise`` W and ``noise`` V (1: the certified sets; larger
         values leave them, and the theorem's checks must then report violations).
+    figures:
+        Write ``hil-scheduled.png``: the plant state and the firmware's estimate against D_1
+        and D_N (2-state designs; the states over time otherwise) and u of the firmware and of
+        the Python controller.
     faults, reply_timeout, stall_timeout, on_connected:
         As for :func:`tubempc.hil.run_hil`.
 
@@ -228,5 +233,57 @@ def run_hil_scheduled(design: Any, target: str = "cortex-m4", out: str | Path = 
     log.close()
     files = {"log": log.path, "emulator_log": outdir / "emulator.log", "elf": elf,
              "summary": outdir / "summary.json"}
-    return ScheduledHILResult(summary, X_a, XH_a, U_a, tuple(st), np.array(stg), L_a, UP_a,
-                              XP_a, I_a, files)
+    result = ScheduledHILResult(summary, X_a, XH_a, U_a, tuple(st), np.array(stg), L_a, UP_a,
+                                XP_a, I_a, files)
+    if figures:
+        files["figure"] = _figure(design, result, outdir / "hil-scheduled.png")
+    return result
+
+
+def _outline(P: Any) -> np.ndarray:
+    """The vertices of a 2-D polytope in boundary order, closed."""
+    V = np.asarray(P.vertices, dtype=float)
+    c = V.mean(axis=0)
+    V = V[np.argsort(np.arctan2(V[:, 1] - c[1], V[:, 0] - c[0]))]
+    return np.vstack([V, V[:1]])
+
+
+def _figure(design: Any, r: ScheduledHILResult, path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    s = r.summary
+    fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(11, 4.4))
+    if design.system.nx == 2:
+        for P, name, style in ((design.stages[0].domain, "D_1", "-"),
+                               (design.terminal_set, f"D_{design.n_stages}", "--")):
+            o = _outline(P)
+            ax0.plot(o[:, 0], o[:, 1], style, color="0.4", lw=1, label=name)
+        ax0.plot(r.x[:, 0], r.x[:, 1], ".-", ms=3, lw=0.8, label="plant x")
+        ax0.plot(r.xhat[:, 0], r.xhat[:, 1], ".-", ms=3, lw=0.8,
+                 label="firmware estimate xhat")
+        ax0.set_xlabel("x1")
+        ax0.set_ylabel("x2")
+    else:
+        t = np.arange(r.x.shape[0])
+        for i in range(r.x.shape[1]):
+            ax0.plot(t, r.x[:, i], lw=1, label=f"x{i + 1}")
+            ax0.plot(t, r.xhat[:, i], "--", lw=1, label=f"xhat{i + 1} (firmware)")
+        ax0.set_xlabel("sample k")
+    ax0.set_title(f"{s['family']} on {s['target']}: {s['theorem_violations']} theorem "
+                  "violations")
+    ax0.legend(fontsize=8)
+    k = np.arange(r.u.shape[0])
+    for j in range(r.u.shape[1]):
+        ax1.step(k, r.u[:, j], where="post", lw=1.2, label=f"u{j + 1} firmware (float32)")
+        ax1.plot(k, r.u_python[:, j], "o", ms=3, mfc="none", color="C1",
+                 label=f"u{j + 1} ScheduledController (float64)")
+    ax1.set_xlabel("sample k")
+    ax1.set_title(f"max |u - u_python| = {s['max_deviation_u']:.1e}")
+    ax1.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
