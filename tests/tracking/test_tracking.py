@@ -226,3 +226,11 @@ def test_more_tracked_outputs_than_steady_state_dimensions():
               RandomUniform(d.system), rng=4)
     th = np.array(chk.loop.thetas)[:, 0]
     assert abs(th[39] + 5.0) < 1e-3 and abs(th[79] + 15.0) < 1e-3
+
+
+def test_steady_state_mismatch_is_reported(case11_tracking, coupled_tracking):
+    """Zero in case 1.1 (xs2 = 0); 0.02 * 2 * max|theta| in the coupled system."""
+    assert case11_tracking.info["steady_state_mismatch"] == [0.0, 0.0]
+    top = float(np.max(np.abs(coupled_tracking.theta_set.vertices)))
+    np.testing.assert_allclose(coupled_tracking.info["steady_state_mismatch"],
+                               [0.04 * top] * 2, rtol=1e-12)

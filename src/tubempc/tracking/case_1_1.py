@@ -121,6 +121,8 @@ def main(argv: list[str] | None = None) -> int:
           f"certificate margin {d.min_margin:.3e}; TR: " + ", ".join(
               f"{c.name}{'' if c.vertex is None else c.vertex}={c.margin:.3g}"
               for c in d.certificate if c.name.startswith("TR")))
+    print("largest LPV mismatch of the nominal at rest, per vertex: "
+          f"{d.info['steady_state_mismatch']}")
     worst = 0.0
     for i, st in enumerate(d.stages, start=1):
         rep = st.law.solution.verify(1000, rng=i, lp_check=False)

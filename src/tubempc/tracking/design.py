@@ -42,6 +42,8 @@ KIND_TRACKING = "tracking-tube"
 #: solver answer outside the posed set plus CERTIFICATE_MARGIN, so TR-X / TR-U hold with at
 #: least CERTIFICATE_MARGIN (the tube design's T1 slack, docs/theory.md).
 TRACKING_SLACK = CERTIFICATE_MARGIN + CONSTRAINT_SHRINK
+#: daqp's "no lower bound" for the one-sided rows of the closest-steady-state QP.
+_NO_LOWER_BOUND = -1e30
 
 
 @dataclass(frozen=True)
@@ -143,7 +145,8 @@ class TrackingDesign:
         H = np.array(G.T @ T @ G, dtype=float)
         A, b = np.array(self.theta_set.A, dtype=float), np.array(self.theta_set.b, dtype=float)
         x, _, flag, _ = daqp.solve(H, np.array(-G.T @ T @ rr, dtype=float), A, b,
-                                   np.full(b.size, -1e30), np.zeros(b.size, dtype=np.int32))
+                                   np.full(b.size, _NO_LOWER_BOUND),
+                                   np.zeros(b.size, dtype=np.int32))
         if flag not in (1, 2):  # Theta_s is non-empty by construction
             raise InfeasibleDesignError("the admissible steady states are empty",
                                         condition="TR-X")
@@ -374,6 +377,13 @@ def _assemble(system: LPVSystem, tubes: Any, Q: np.ndarray, R: np.ndarray, T: np
                                    law=ExplicitLaw(solution.restrict(rows))))
     info["regions"] = [st.law.n_regions for st in built]
     info["theta_vertices"] = np.asarray(theta_set.vertices).tolist()
+    # How large the LPV mismatch of a nominal trajectory at rest gets (docs/theory.md): per
+    # vertex j, max over the admissible steady states of |(A_j - Abar) xs + (B_j - Bbar) us|_inf.
+    Vt = np.asarray(theta_set.vertices, dtype=float)
+    info["steady_state_mismatch"] = [
+        float(np.max(np.abs(Vt @ ((system.A[j] - system.A_nominal) @ steady.Mx
+                                  + (system.B[j] - system.B_nominal) @ steady.Mu).T)))
+        for j in range(system.n_vertices)]
     return TrackingDesign(
         kind=KIND_TRACKING, system=system, Q=Q, R=R, offset_weight=T, horizon=horizon,
         initial_error=tubes.initial_error, steady=steady, reference_range=rng,
