@@ -251,10 +251,10 @@ MPQP_NEAR_MISS_TOL: float = 1e-8
 #: tubempc.scheduled.ScheduledController: largest |u_C - u_Python| and |xhat_C - xhat_Python|,
 #: relative to max(1, |xhat|), step by step over closed loops (C free running beside the Python
 #: controller on the same y, lam) and single stage maps. float32 rounds each product by ~6e-8
-#: relative and one step sums J (A_j xhat + L_j nu) terms; measured gaps are ~1e-7 (docs in
-#: tests/codegen/test_scheduled_codegen.py print them), so 1e-5 is rounding with a wide margin
-#: while a wrong vertex, weight or gain (|du| ~ 1e-2) fails. float64: the same operations in a
-#: different order than numpy, a few ulps.
+#: relative and one step sums J (A_j xhat + L_j nu) terms; the measured gaps are at most 4e-7
+#: (case 1.2 and a test oscillator; tests/codegen/test_scheduled_codegen.py prints them), so 1e-5
+#: is rounding with a wide margin while a wrong vertex, weight or gain (|du| ~ 1e-2) fails.
+#: float64: the same operations in a different order than numpy, measured <= 4e-16.
 CODEGEN_SCHEDULED_FLOAT32_TOL: float = 1e-5
 CODEGEN_SCHEDULED_FLOAT64_TOL: float = 1e-12
 
