@@ -144,14 +144,14 @@ def scheduled_worker(name: str, bound_time: float,
     out: dict[str, Any] = {"name": name, "family": "scheduled", "nx": system.nx,
                            "nu": system.nu, "J": system.n_vertices}
     B = [np.asarray(b, dtype=float) for b in system.B]
-    if any(not np.array_equal(b, B[0]) for b in B[1:]):
-        out.update(applicable=False)
-        return out
     if known_bound and known_bound.get("bound_volume") is not None:
         out.update(known_bound)
         print(json.dumps(out), flush=True)
-    else:
+    elif all(np.array_equal(b, B[0]) for b in B[1:]):
         _bound(system, cfg, bound_time, out)
+    if any(not np.array_equal(b, B[0]) for b in B[1:]):
+        out.update(applicable=False)
+        return out
     Q = np.diag(np.broadcast_to(np.asarray(cfg.get("q", 1.0), dtype=float), (system.nx,)))
     R = cfg["r"] * np.eye(system.nu)
     e = np.broadcast_to(np.asarray(cfg["initial_error"], dtype=float), (system.nx,))

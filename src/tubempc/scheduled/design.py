@@ -234,11 +234,13 @@ def compact_state_region(system: LPVSystem, state_bounds: Polytope | None) -> Po
 def scheduled_sets(system: LPVSystem, L: np.ndarray, initial_error: Polytope, X: Polytope,
                    terminal_region: Polytope | None, horizon: int, transient: int, *,
                    stationary: Polytope | None = None, rci: RCIResult | None = None,
-                   tubes: Sequence[Polytope] | None = None) -> ScheduledSets:
+                   tubes: Sequence[Polytope] | None = None,
+                   rci_max_iter: int = 200) -> ScheduledSets:
     """St, the transient tubes St_1..St_M and the sets D_1..D_N (N = M + horizon + 1) for the
     gains ``L`` (J, n, p); ``stationary``, ``rci`` and ``tubes`` (at least M transient tubes of
     :func:`transient_tubes`, whose first M are those of M) may be passed in when already known
-    for these gains (St and D_N do not depend on M).
+    for these gains (St and D_N do not depend on M); ``rci_max_iter`` caps the iterations of
+    :func:`maximal_rci`.
 
     Raises
     ------
@@ -266,7 +268,8 @@ def scheduled_sets(system: LPVSystem, L: np.ndarray, initial_error: Polytope, X:
     if rci is None:
         region = Xs if terminal_region is None else (Xs & terminal_region)
         try:
-            rci = maximal_rci(region, A, B, system.U, innovation_terms(system, L, St))
+            rci = maximal_rci(region, A, B, system.U, innovation_terms(system, L, St),
+                              max_iter=rci_max_iter)
         except EmptySetError as exc:
             raise InfeasibleDesignError(f"no robust control invariant set: {exc}",
                                         condition="RCI") from exc

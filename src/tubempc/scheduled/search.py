@@ -58,7 +58,7 @@ from tubempc.scheduled.design import (
     design_from_sets,
     scheduled_sets,
 )
-from tubempc.scheduled.estimation import stationary_tube, transient_tubes
+from tubempc.scheduled.estimation import inflated, stationary_tube, transient_tubes
 from tubempc.sets import Polytope, inclusion_margin
 from tubempc.synthesis import kalman_observer_gain
 from tubempc.tolerances import CERTIFICATE_MARGIN, LMI_STRICTNESS
@@ -70,6 +70,11 @@ __all__ = ["search_scheduled", "gain_candidates", "invariant_ellipsoid_gains"]
 _CONTRACTIONS = (0.1, 0.5)
 #: halvings of every candidate gain (beta = 1, 1/2, ..., 2^-_HALVINGS).
 _HALVINGS = 5
+#: iterations of the maximal RCI set of one candidate (where it converges it takes 3-14 on
+#: the library's systems; a slower one counts as a failure of the candidate, "RCI").
+_RCI_MAX_ITER = 50
+#: halvings in the diagnosis (it asks only whether some candidate certifies).
+_DIAGNOSIS_HALVINGS = 2
 #: transient lengths M tried (for fixed gains), in increasing order.
 _TRANSIENTS = (0, 1, 2, 4, 8, 12)
 #: relative growth of vol(D_1) that justifies the next transient length (one law more), or
@@ -244,10 +249,36 @@ class _Scorer:
         out = _Scored(label, L)
         try:
             out.St = stationary_tube(self.s, L)
-        except (InfeasibleDesignError, NotConvergedError, SolverError) as exc:
+        except (NotConvergedError, SolverError) as exc:
+            try:  # too small to certify with the absolute margin: padded by X0_err
+                out.St = stationary_tube(self.s, L, padding=self.X0)
+            except (InfeasibleDesignError, NotConvergedError, SolverError):
+                return _fail(out, exc, "E2")
+        except InfeasibleDesignError as exc:  # an A_j - L_j C_j is not Schur stable
             return _fail(out, exc, "E2")
         counts = _TRANSIENTS if self.transient is None else (int(self.transient),)
+        worst = self._handovers(out, counts)
+        if not out.valid:
+            # c St is robust positively invariant too for c >= 1 (c (M St) ⊕ D ⊆ c (M St ⊕ D)
+            # when 0 ∈ D): with St scaled to contain X0_err, E0 holds and the transient tubes
+            # have a larger set to hand over to (a small noise makes St smaller than X0_err)
+            H, h = out.St.normalised
+            c = float(np.max(self.X0.support(H) / h))
+            if c > 1.0:
+                out.St = inflated(c * out.St)
+                self._handovers(out, counts)
+        if not out.valid:
+            return _fail(out, worst)
+        screen = [M for M in out.valid if M >= _SCREEN_TRANSIENT][:1] or out.valid[-1:]
+        return self._evaluate(out, screen)
+
+    def _handovers(self, out: _Scored, counts: tuple[int, ...]
+                   ) -> InfeasibleDesignError | None:
+        """The transient tubes into out.St and the lengths M whose hand-over holds
+        (``out.valid``); returns the failure of the first one that does not."""
+        L = out.L
         out.tubes = transient_tubes(self.s, L, self.X0, out.St, max(counts))
+        out.valid = []
         worst = None
         for M in counts:
             m = (inclusion_margin(out.St, [(np.eye(self.s.nx), self.X0)]) if M == 0
@@ -259,10 +290,7 @@ class _Scorer:
                     f"the estimation tube does not hand over to St after M = {M} transient "
                     f"stages (margin {m:.3g})", condition="E0" if M == 0 else "E1",
                     margin=m, stage=max(M, 1))
-        if not out.valid:
-            return _fail(out, worst)
-        screen = [M for M in out.valid if M >= _SCREEN_TRANSIENT][:1] or out.valid[-1:]
-        return self._evaluate(out, screen)
+        return worst
 
     def refine(self, out: _Scored) -> _Scored:
         """The transient length of ``out``: every valid M in turn, until D_1 stops growing by
@@ -280,7 +308,7 @@ class _Scorer:
             try:
                 built = scheduled_sets(self.s, out.L, self.X0, self.X, self.terminal_region,
                                        self.horizon, M, stationary=out.St, rci=out.rci,
-                                       tubes=out.tubes)
+                                       tubes=out.tubes, rci_max_iter=_RCI_MAX_ITER)
             except InfeasibleDesignError as exc:
                 if out.built is None:
                     _fail(out, exc)
@@ -383,7 +411,8 @@ def search_scheduled(system: Any, Q: np.ndarray, R: np.ndarray, initial_error: P
 
     for k, (label, L0) in enumerate(bases, start=1):
         best_here = -math.inf
-        halvings = 0 if label in ("zero", "given") else _HALVINGS
+        halvings = 0 if label in ("zero", "given") else \
+            _DIAGNOSIS_HALVINGS if first_certified else _HALVINGS
         for h in range(halvings + 1):
             beta = 2.0 ** -h
             s = scorer.score(label, beta * L0)
@@ -392,6 +421,8 @@ def search_scheduled(system: Any, Q: np.ndarray, R: np.ndarray, initial_error: P
                 f"fails {s.failure.condition}" if s.built is None else
                 f"vol(D_1) {s.volume:.4g} at M = {len(s.built.tubes) - int(horizon) - 1}"
                 + ("" if s.start_margin is None else f", start margin {s.start_margin:.3g}")))
+            if s.built is None and h > 0 and s.failure.condition == "E2":
+                break  # a weaker gain of an observer that does not contract: no use
             if s.built is not None:
                 if first_certified:
                     d = finish(scorer.refine(s), beta)
