@@ -34,13 +34,15 @@ horizon or stages), and its own keys live in ``[scheduled]``::
 
     [scheduled]
     observer_gains = [[[0.05, 0], [0, 0]], ...]   # optional: (J, n, p) per vertex, or (n, p)
-    transient = 8                                  # optional, >= 0 (default 0)
+    transient = 8                                  # optional, >= 0 (default: searched)
     horizon = 0                                    # optional, >= 0 (default 0)
     state_bounds = { lower = [-1, -60], upper = [1, 2] }   # optional (required if X unbounded)
     terminal_region = { lower = [...], upper = [...] }     # optional
+    starts = [[-0.3, -1.0]]                        # optional: estimates to make feasible
 
-Without ``observer_gains`` the design is asked for with ``observer_gains=None`` (the gains
-chosen by the family's own search).
+Without ``observer_gains`` (or ``transient``) the design is asked for with
+``observer_gains=None`` (``transient=None``): chosen by the family's own synthesis
+(:mod:`tubempc.scheduled.search`), which aims at making ``starts`` feasible.
 """
 
 from __future__ import annotations
@@ -63,7 +65,8 @@ _METHODS = ("offline-tube", "mayne2006")
 #: ``[design] family``: the tube family (OfflineTubeMPC / the Mayne baseline, by ``method``)
 #: or the scheduled family (ScheduledTubeMPC, options in ``[scheduled]``).
 FAMILIES = ("tube", "scheduled")
-_SCHEDULED_KEYS = ("observer_gains", "transient", "horizon", "state_bounds", "terminal_region")
+_SCHEDULED_KEYS = ("observer_gains", "transient", "horizon", "state_bounds", "terminal_region",
+                   "starts")
 #: What ``DesignSpec.method`` holds for the scheduled family (its design kind).
 METHOD_SCHEDULED = "scheduled-tube"
 
@@ -101,6 +104,8 @@ class DesignSpec:
 
             opts = dict(self.scheduled_options)
             opts.setdefault("observer_gains", None)  # None: the family chooses the gains
+            if synthesis_progress is not None:
+                opts["progress"] = synthesis_progress
             return ScheduledTubeMPC.design(self.system, d["Q"], d["R"], d["initial_error"],
                                            safe_input=d.get("safe_input"), **opts)
         common = dict(safe_input=d.get("safe_input"), **self.tube_options)
@@ -331,6 +336,18 @@ def _scheduled_options(text: str, path: str, section: Any, system: Any) -> dict[
             raise _error(text, path, "observer_gains", "scheduled",
                          f"must be finite, got {_shown(value)}")
         out["observer_gains"] = L
+    if "starts" in section:
+        value = section["starts"]
+        try:
+            S = np.array(value, dtype=float)
+        except (TypeError, ValueError):
+            S = None
+        if S is None or S.ndim not in (1, 2) or S.shape[-1] != system.nx or S.size == 0 \
+                or not np.all(np.isfinite(S)):
+            raise _error(text, path, "starts", "scheduled",
+                         f"must be one estimate ({system.nx},) or a list of them (k, "
+                         f"{system.nx}) of finite numbers; got {_shown(value)}")
+        out["starts"] = S
     for key in ("state_bounds", "terminal_region"):
         if key in section:
             try:

@@ -288,3 +288,32 @@ def test_a_system_not_in_the_repo_designs_simulates_and_reports(own, tmp_path, c
     assert main(["report", str(own), "--out", str(tmp_path / "r"), "--steps", "10"]) == EXIT_OK
     page = (tmp_path / "r" / "report.html").read_text()
     assert "ratio to X <b>" in page and page.count("<svg") == 5
+
+
+def test_without_gains_the_family_synthesises_them(tmp_path, capsys):
+    """No observer_gains, no transient: the family's synthesis picks both, aiming at the
+    given start, and the design goes through the commands as the one with gains does."""
+    text = re.sub(r"observer_gains = .*?\ntransient = 3\n", "starts = [[3.18, -2.08]]\n",
+                  OWN_SPEC, flags=re.S)
+    assert "observer_gains" not in text and "transient" not in text
+    spec = tmp_path / "auto.toml"
+    spec.write_text(text)
+    assert main(["design", str(spec), "--out", str(tmp_path / "d")]) == EXIT_OK
+    path = tmp_path / "d" / "design.json"
+    d = load_design(path)
+    assert d.info["start_feasible"] is True and d.start_margin([3.18, -2.08]) > 0
+    assert d.info["transient"] == d.n_stages - d.horizon - 1
+    assert d.min_margin >= CERTIFICATE_MARGIN
+    capsys.readouterr()
+    assert main(["simulate", str(path), "--x0=3.2,-2.1", "--xhat0=3.18,-2.08", "--steps",
+                 "20", "--scenario", "adversarial", "--out", str(tmp_path / "s")]) == EXIT_OK
+
+
+@pytest.mark.parametrize("starts", ["[1.0]", "[[1.0, 2.0, 3.0]]", '"here"', "[]"])
+def test_bad_starts_are_named(starts):
+    from tubempc.errors import SpecError
+    from tubempc.spec import parse_spec
+
+    text = OWN_SPEC.replace("transient = 3\n", f"transient = 3\nstarts = {starts}\n")
+    with pytest.raises(SpecError, match=r"key 'scheduled.starts': must be one estimate \(2,\)"):
+        parse_spec(text, "s.toml")
