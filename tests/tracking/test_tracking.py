@@ -234,3 +234,14 @@ def test_steady_state_mismatch_is_reported(case11_tracking, coupled_tracking):
     top = float(np.max(np.abs(coupled_tracking.theta_set.vertices)))
     np.testing.assert_allclose(coupled_tracking.info["steady_state_mismatch"],
                                [0.04 * top] * 2, rtol=1e-12)
+
+
+def test_coupled_system_under_the_adversary(coupled_tracking):
+    """The adversary (worst one-step vertex of lam, W, V for the tubes) while the set-point
+    jumps between the ends of the admissible range, where the steady-state mismatch is
+    largest."""
+    d = coupled_tracking
+    rng = np.random.default_rng(12)
+    for levels in ((12.0, -12.0, 12.0), (-1.4, 1.4, 0.0)):
+        run(d, np.zeros(2), rng.uniform(-0.05, 0.05, 2), _segments(levels, 25), 75,
+            Adversarial(d.system), rng=rng)

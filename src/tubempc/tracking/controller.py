@@ -109,7 +109,25 @@ class TrackingController(ControllerState):
         return xbar0, ubar0, theta, ubar0 + data.K @ (self._xhat - xbar0)
 
     def step(self, y: Any, lam: Any, r: Any) -> np.ndarray:
-        """Advance one sample with measurement ``y``, weights ``lam`` and reference ``r``."""
+        """Advance one sample: measure ``y`` and ``lam``, take the reference ``r``, return u.
+
+        Parameters
+        ----------
+        y:
+            Measured output, shape ``(ny,)``.
+        lam:
+            Scheduling weights on the unit simplex, shape ``(n_vertices,)``.
+        r:
+            Reference of the tracked outputs, shape ``(nr,)``, inside the design's
+            reference range (it may be unreachable: the law then aims at the closest
+            admissible steady state).
+
+        Returns
+        -------
+        ndarray
+            u_k, shape ``(nu,)``; the design's safe input on bad input or an infeasible
+            estimate (``last.status`` says which).
+        """
         y, lam, r = _as_measurement(y), _as_measurement(lam), _as_measurement(r)
         s, stage, xhat = self._system, self.stage, self._xhat
         nan_x, nan_u = np.full(s.nx, np.nan), np.full(s.nu, np.nan)
