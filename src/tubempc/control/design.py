@@ -15,9 +15,10 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from tubempc._validation import as_matrix
 from tubempc.control.laws import ExplicitLaw, OnlineQPLaw
@@ -28,6 +29,9 @@ from tubempc.sets import Polytope
 from tubempc.sets.certificates import InclusionCertificate, require_all_hold
 from tubempc.systems import LPVSystem
 from tubempc.tolerances import CONSTRAINT_SHRINK, MAX_HORIZON
+
+if TYPE_CHECKING:  # pragma: no cover
+    from tubempc.tubes import TubeSequence, TubeStage
 
 __all__ = ["Design", "DesignStage", "OfflineTubeMPC", "MayneTubeMPC", "stage_problem",
            "DesignQualityWarning", "assess_quality"]
@@ -165,7 +169,8 @@ def _shrunk(P: Polytope) -> Polytope:
     return Polytope(A, b - CONSTRAINT_SHRINK)
 
 
-def stage_problem(system: LPVSystem, stages: Sequence[Any], terminal_set: Polytope,
+def stage_problem(system: LPVSystem, stages: Sequence[TubeStage | DesignStage],
+                  terminal_set: Polytope,
                   P_f: np.ndarray, Q: np.ndarray, R: np.ndarray, horizon: int,
                   stage: int) -> MPQP:
     """Build the stage-``stage`` optimisation of docs/theory.md as an mpQP in xhat.
@@ -194,7 +199,7 @@ def stage_problem(system: LPVSystem, stages: Sequence[Any], terminal_set: Polyto
         initial_state_set=_shrunk(stages[stage - 1].control_tube))
 
 
-def check_weight(M: Any, name: str, size: int, *, definite: bool) -> np.ndarray:
+def check_weight(M: ArrayLike, name: str, size: int, *, definite: bool) -> np.ndarray:
     """``M`` as a symmetric ``(size, size)`` weight, positive definite (``definite``) or
     semidefinite; the message quotes the smallest eigenvalue and the value.
 
@@ -215,7 +220,7 @@ def check_weight(M: Any, name: str, size: int, *, definite: bool) -> np.ndarray:
     return W
 
 
-def check_stages(stages: Any) -> int:
+def check_stages(stages: object) -> int:
     """``stages`` as the number of stages N, a positive integer (not a float, not a bool)."""
     if isinstance(stages, bool) or not isinstance(stages, (int, np.integer)) \
             or not 1 <= stages <= MAX_HORIZON:
@@ -224,7 +229,7 @@ def check_stages(stages: Any) -> int:
     return int(stages)
 
 
-def _check_initial_error(initial_error: Any, system: LPVSystem) -> None:
+def _check_initial_error(initial_error: object, system: LPVSystem) -> None:
     from tubempc.errors import EmptySetError
 
     if not isinstance(initial_error, Polytope):
@@ -239,7 +244,8 @@ def _check_initial_error(initial_error: Any, system: LPVSystem) -> None:
                             "upper in every coordinate)")
 
 
-def _check_weights(Q: Any, R: Any, system: LPVSystem, horizon: int) -> tuple[np.ndarray, ...]:
+def _check_weights(Q: ArrayLike, R: ArrayLike, system: LPVSystem, horizon: int
+                   ) -> tuple[np.ndarray, ...]:
     Q = check_weight(Q, "Q", system.nx, definite=False)
     R = check_weight(R, "R", system.nu, definite=True)
     if not isinstance(horizon, (int, np.integer)) or isinstance(horizon, bool) \
@@ -249,7 +255,7 @@ def _check_weights(Q: Any, R: Any, system: LPVSystem, horizon: int) -> tuple[np.
     return Q, R
 
 
-def _check_tubes(tubes: Any, system: LPVSystem, Q: np.ndarray, R: np.ndarray,
+def _check_tubes(tubes: TubeSequence, system: LPVSystem, Q: np.ndarray, R: np.ndarray,
                  horizon: int) -> None:
     """The tubes must be those of this system, cost and horizon: P_f is the Riccati matrix of
     (Abar, Bbar, Q, R), which the convergence argument needs, and the terminal set was built for
@@ -277,9 +283,9 @@ def _output_rows(system: LPVSystem) -> np.ndarray:
     return np.arange(system.nx + system.nu)
 
 
-def _build(kind: str, system: LPVSystem, tubes: Any, Q: np.ndarray, R: np.ndarray,
+def _build(kind: str, system: LPVSystem, tubes: TubeSequence, Q: np.ndarray, R: np.ndarray,
            horizon: int, make_law: Callable[[MPQP], ExplicitLaw | OnlineQPLaw],
-           safe_input: Any, info: dict[str, Any]) -> Design:
+           safe_input: ArrayLike | None, info: dict[str, Any]) -> Design:
     _check_tubes(tubes, system, Q, R, horizon)
     safe = np.zeros(system.nu) if safe_input is None else np.asarray(safe_input, dtype=float)
     if safe.shape != (system.nu,) or not system.U.contains(safe):
@@ -310,9 +316,11 @@ class OfflineTubeMPC:
     MRG6180035, section 3 (1)), in docs/theory.md's sound reading."""
 
     @staticmethod
-    def design(system: LPVSystem, Q: Any, R: Any, horizon: int, stages: int | None = None,
-               initial_error: Polytope | None = None, *, tubes: Any = None,
-               progress: Callable[..., None] | None = None, safe_input: Any = None,
+    def design(system: LPVSystem, Q: ArrayLike, R: ArrayLike, horizon: int,
+               stages: int | None = None, initial_error: Polytope | None = None, *,
+               tubes: TubeSequence | None = None,
+               progress: Callable[..., None] | None = None,
+               safe_input: ArrayLike | None = None,
                synthesis_progress: Callable[[str], None] | None = None,
                quality: bool = True, **tube_options: Any) -> Design:
         """Design gains, tubes, certificate and one explicit law per stage, all off-line.
@@ -395,9 +403,9 @@ class MayneTubeMPC:
     L, K and tubes, the stage QP solved on-line with daqp at every sample."""
 
     @staticmethod
-    def design(system: LPVSystem, Q: Any, R: Any, horizon: int,
-               initial_error: Polytope | None = None, *, tubes: Any = None,
-               safe_input: Any = None, **tube_options: Any) -> Design:
+    def design(system: LPVSystem, Q: ArrayLike, R: ArrayLike, horizon: int,
+               initial_error: Polytope | None = None, *, tubes: TubeSequence | None = None,
+               safe_input: ArrayLike | None = None, **tube_options: Any) -> Design:
         Q, R = _check_weights(Q, R, system, horizon)
         t0 = time.perf_counter()
         if tubes is None:

@@ -8,8 +8,9 @@ the :class:`~tubempc.control.design.Design` carries.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Generic, Protocol, TypeVar
 
 import numpy as np
 
@@ -56,24 +57,35 @@ def _as_measurement(value: object) -> np.ndarray:
     return arr.reshape(-1) if arr.ndim <= 1 else arr
 
 
-class ControllerState:
+class StagedDesign(Protocol):
+    """What :class:`ControllerState` needs of a design: its stages (their sets)."""
+
+    @property
+    def stages(self) -> Sequence[Any]: ...
+
+
+#: The design family a controller runs (Design, ScheduledDesign, ...).
+_D = TypeVar("_D", bound=StagedDesign)
+
+
+class ControllerState(Generic[_D]):
     """What simulation and the logs read off an on-line controller, whatever its family:
     ``design``, ``tubes`` (the stage sets, for the theorem checks), ``xhat`` (the estimate the
     next step will use), ``k``, ``stage`` (1-based, the one the next step will use) and
     ``last`` (the last :class:`StepRecord`). Subclasses keep ``_design``, ``_xhat``, ``_k``
     and ``_last``; ``_design.stages`` holds the stages."""
 
-    _design: Any
+    _design: _D
     _xhat: np.ndarray
     _k: int
     _last: StepRecord | None
 
     @property
-    def design(self) -> Any:
+    def design(self) -> _D:
         return self._design
 
     @property
-    def tubes(self) -> Any:
+    def tubes(self) -> _D:
         """The stage sets (``.stages[i].estimation_tube`` ...), for the theorem checks."""
         return self._design
 
@@ -96,7 +108,7 @@ class ControllerState:
         return self._last
 
 
-class TubeMPCController(ControllerState):
+class TubeMPCController(ControllerState["Design"]):
     """On-line output-feedback tube MPC (docs/theory.md, "Online law, stage i").
 
     At time k with estimate xhat_k and stage i_k = min(k + 1, N):
@@ -165,7 +177,9 @@ class TubeMPCController(ControllerState):
         return self._strict
 
     def __repr__(self) -> str:
-        return (f"TubeMPCController({self._design.kind}, k={self._k}, stage={self.stage}, "
+        s = self._system
+        return (f"TubeMPCController({self._design.kind}, nx={s.nx}, nu={s.nu}, "
+                f"stages={self._design.n_stages}, k={self._k}, stage={self.stage}, "
                 f"xhat={np.array2string(self._xhat, precision=4)}, strict={self._strict})")
 
     # -- the step ---------------------------------------------------------------------------

@@ -3,9 +3,14 @@
 from __future__ import annotations
 
 from collections import defaultdict
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    from tubempc.control.design import Design
+    from tubempc.scheduled import ScheduledDesign
+    from tubempc.sets import Polytope
 
 __all__ = ["describe", "format_description", "MARGIN_CONVENTION"]
 
@@ -15,7 +20,7 @@ MARGIN_CONVENTION = ("margin > 0: the condition holds with that slack (distance 
                      "face of the set, normalised rows); margin < 0: violated by that much")
 
 
-def _set_summary(P: Any) -> dict[str, Any]:
+def _set_summary(P: Polytope) -> dict[str, Any]:
     lb, ub = P.bounding_box()
     out: dict[str, Any] = {"constraints": int(P.A.shape[0]),
                            "box": [np.round(lb, 6).tolist(), np.round(ub, 6).tolist()]}
@@ -24,7 +29,7 @@ def _set_summary(P: Any) -> dict[str, Any]:
     return out
 
 
-def _certificate_summary(design: Any) -> dict[str, Any]:
+def _certificate_summary(design: Design | ScheduledDesign) -> dict[str, Any]:
     by_condition: dict[str, float] = defaultdict(lambda: float("inf"))
     for c in design.certificate:
         by_condition[c.name] = min(by_condition[c.name], float(c.margin))
@@ -33,14 +38,14 @@ def _certificate_summary(design: Any) -> dict[str, Any]:
             "min_margin_by_condition": dict(sorted(by_condition.items()))}
 
 
-def _volume(P: Any) -> float | None:
+def _volume(P: Polytope) -> float | None:
     """The volume of a bounded polytope of dimension <= 3 (else None: not computed)."""
     if P.dim > 3 or not P.is_bounded:
         return None
     return float(P.volume)
 
 
-def _describe_scheduled(design: Any) -> dict[str, Any]:
+def _describe_scheduled(design: ScheduledDesign) -> dict[str, Any]:
     """describe() of a scheduled design (docs/theory.md, "Scheduled tubes"): the sets D_i,
     P_i, St_i of every stage, D_1 against X, the certificate."""
     sysm = design.system
@@ -74,7 +79,7 @@ def _describe_scheduled(design: Any) -> dict[str, Any]:
     }
 
 
-def describe(design: Any) -> dict[str, Any]:
+def describe(design: Design | ScheduledDesign) -> dict[str, Any]:
     """A JSON-able summary of ``design`` (either family: ``family`` says which)."""
     if getattr(design, "kind", None) == "scheduled-tube":
         return _describe_scheduled(design)

@@ -3,11 +3,18 @@
 from __future__ import annotations
 
 import time
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-__all__ = ["TimedController"]
+__all__ = ["TimedController", "SteppingController"]
+
+
+class SteppingController(Protocol):
+    """An on-line controller: ``step(y, lam)`` returns the input to apply."""
+
+    def step(self, y: ArrayLike, lam: ArrayLike) -> np.ndarray: ...
 
 
 class TimedController:
@@ -17,11 +24,11 @@ class TimedController:
     report's Table 4.1 calls "on-line computational time per step".
     """
 
-    def __init__(self, controller: Any) -> None:
+    def __init__(self, controller: SteppingController) -> None:
         self._controller = controller
         self.seconds: list[float] = []
 
-    def step(self, y: np.ndarray, lam: np.ndarray) -> np.ndarray:
+    def step(self, y: ArrayLike, lam: ArrayLike) -> np.ndarray:
         t0 = time.perf_counter()
         u = self._controller.step(y, lam)
         self.seconds.append(time.perf_counter() - t0)

@@ -9,11 +9,18 @@ figures holds every set drawn, the terminal sets included (Fig. 4.4).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from tubempc.sets import Polytope
+
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    from tubempc.control import Design
+    from tubempc.mpqp.solution import PWASolution
 
 __all__ = ["sets_figure", "tubes_figure", "partition_figure", "value_figure", "REGION_COLORS"]
 
@@ -27,7 +34,7 @@ def _ordered(V: np.ndarray) -> np.ndarray:
     return V[np.argsort(np.arctan2(V[:, 1] - c[1], V[:, 0] - c[0]))]
 
 
-def _patch(ax: Any, P: Polytope, **kw: Any) -> np.ndarray:
+def _patch(ax: Axes, P: Polytope, **kw: Any) -> np.ndarray:
     """Draw P (2-D); returns its vertices (for the window)."""
     from matplotlib.patches import Polygon
 
@@ -44,7 +51,7 @@ def _hull(regions: list[Polytope]) -> Polytope:
     return Polytope.from_vertices(np.vstack([np.asarray(R.vertices) for R in regions]))
 
 
-def _window(ax: Any, points: list[np.ndarray], pad: float = 0.06) -> None:
+def _window(ax: Axes, points: list[np.ndarray], pad: float = 0.06) -> None:
     P = np.vstack([p for p in points if p.size]) if points else np.zeros((0, 2))
     if P.shape[0] == 0:
         return
@@ -54,19 +61,20 @@ def _window(ax: Any, points: list[np.ndarray], pad: float = 0.06) -> None:
     ax.set_ylim(lo[1] - pad * span[1], hi[1] + pad * span[1])
 
 
-def _legend_below(ax: Any, ncol: int = 3) -> None:
+def _legend_below(ax: Axes, ncol: int = 3) -> None:
     handles, labels = ax.get_legend_handles_labels()
     if handles:
         ax.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=ncol,
                   fontsize=8, frameon=False)
 
 
-def _labels(ax: Any) -> None:
+def _labels(ax: Axes) -> None:
     ax.set_xlabel("x1")
     ax.set_ylabel("x2")
 
 
-def _new(ncols: int = 1, width: float = 5.2, height: float = 4.6) -> tuple[Any, list[Any]]:
+def _new(ncols: int = 1, width: float = 5.2, height: float = 4.6
+         ) -> tuple[Figure, list[Axes]]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -76,7 +84,7 @@ def _new(ncols: int = 1, width: float = 5.2, height: float = 4.6) -> tuple[Any, 
     return fig, list(axes[0])
 
 
-def sets_figure(design: Any, domain: list[Polytope]) -> Any:
+def sets_figure(design: Design, domain: list[Polytope]) -> Figure:
     """X, the stage state regions Xbar_i, the terminal set Xf and the domain of attraction of
     stage 1 (the union of its critical regions)."""
     fig, (ax,) = _new(width=6.4, height=5.2)
@@ -104,7 +112,7 @@ def sets_figure(design: Any, domain: list[Polytope]) -> Any:
     return fig
 
 
-def tubes_figure(design: Any) -> Any:
+def tubes_figure(design: Design) -> Figure:
     """The estimation-error tubes St_i (left) and control-error tubes Sb_i (right), every stage
     overlaid, and the initial error set X0_err in St_1."""
     import matplotlib
@@ -131,7 +139,7 @@ def tubes_figure(design: Any) -> Any:
     return fig
 
 
-def partition_figure(design: Any, solutions: list[Any]) -> Any:
+def partition_figure(design: Design, solutions: list[PWASolution]) -> Figure:
     """The critical regions of each stage's explicit law, coloured by region (no seams)."""
     n = len(solutions)
     cols = min(n, 3)
@@ -161,7 +169,7 @@ def partition_figure(design: Any, solutions: list[Any]) -> Any:
     return fig
 
 
-def value_figure(solution: Any, grid: int = 140) -> Any:
+def value_figure(solution: PWASolution, grid: int = 140) -> Figure:
     """The optimal value V(xhat) of the stage-1 problem over its domain (filled contours;
     white outside the domain)."""
     fig, (ax,) = _new(width=6.0, height=4.8)

@@ -24,9 +24,9 @@ extends it soundly in two ways:
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from tubempc._validation import as_matrix, as_matrix_list, as_scalar
 from tubempc.errors import DimensionError, NotConvergedError
@@ -43,7 +43,10 @@ _DIVERGENCE_RATIO = 1e8
 # Uniform directions on the circle for 2-D templates.
 _CIRCLE_DIRECTIONS = 32
 
-Terms = list  # list of (M, P) pairs: the disturbance sum_k M_k P_k at one vertex
+#: (M, P) pairs: the disturbance sum_k M_k P_k at one vertex.
+Terms = list[tuple[np.ndarray, Polytope]]
+#: One vertex's disturbance as given: a Polytope or a list of Polytopes / (M, Polytope) terms.
+Disturbance = Polytope | list[Polytope | tuple[ArrayLike, Polytope]]
 
 
 # eq=False: the fields hold numpy arrays (no elementwise ==); identity semantics
@@ -84,7 +87,7 @@ class RPIApproximation:
             for j, (A, terms) in enumerate(zip(self.A, self.W, strict=True)))
 
 
-def _terms_of(item: Any, n: int, name: str) -> Terms:
+def _terms_of(item: Disturbance, n: int, name: str) -> Terms:
     """One vertex's disturbance as a list of (M, P) terms in R^n."""
     if isinstance(item, Polytope):
         item = [item]
@@ -147,10 +150,11 @@ def _h_terms(terms: Terms, D: np.ndarray) -> np.ndarray:
     return sum(P._support_raw(D @ M) for M, P in terms)
 
 
-def rpi_outer_multi(A_list: Any, W: Any, *, method: str = "auto",
+def rpi_outer_multi(A_list: ArrayLike, W: Disturbance | list[Disturbance], *,
+                    method: str = "auto",
                     inflation: float = RPI_MULTI_INFLATION, max_iter: int = 300,
                     required: float = CERTIFICATE_MARGIN,
-                    directions: Any = None) -> RPIApproximation:
+                    directions: ArrayLike | None = None) -> RPIApproximation:
     """RPI outer set S with ``A_j S + W_j ⊆ S`` for every vertex j (hence every convex
     combination of the A_j), certified by LP with margin >= ``required``.
 

@@ -9,21 +9,31 @@ without forming the sets: ``h_{M P}(d) = h_P(M'd)`` and ``h_{P+Q} = h_P + h_Q``.
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from tubempc._validation import as_matrix, as_scalar, as_vector
 from tubempc.errors import DimensionError, UnboundedSetError
 from tubempc.sets.polytope import Polytope, _check_same_dim, _readonly
 from tubempc.tolerances import RANK_REL_TOL
 
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.axes import Axes
+    from matplotlib.patches import Polygon
+
+#: One term of :func:`inclusion_margin`: a Polytope (M = I), an (M, Polytope) pair, or a
+#: constant vector of R^n.
+InclusionTerm = Polytope | tuple[ArrayLike, Polytope] | ArrayLike
+
 __all__ = ["translate", "minkowski_sum", "pontryagin_difference", "linear_image", "preimage",
            "scale", "intersect", "cartesian", "convex_hull", "scale_about",
            "linear_map_support", "inclusion_margin"]
 
 
-def _moved_cache(P: Polytope, f: Any) -> dict[str, Any]:
+def _moved_cache(P: Polytope, f: Callable[[np.ndarray], np.ndarray]) -> dict[str, Any]:
     """Cache entries of P carried through the affine bijection x -> f(x) (vertices only)."""
     cache: dict[str, Any] = {}
     for key in ("empty", "bounded"):
@@ -34,7 +44,7 @@ def _moved_cache(P: Polytope, f: Any) -> dict[str, Any]:
     return cache
 
 
-def translate(P: Polytope, v: Any) -> Polytope:
+def translate(P: Polytope, v: ArrayLike) -> Polytope:
     """``P + v = {x + v : x in P}`` (exact in H-representation)."""
     v = as_vector(v, "v", P.dim)
     cache = _moved_cache(P, lambda V: V + v)
@@ -90,7 +100,7 @@ def pontryagin_difference(P: Polytope, Q: Polytope) -> Polytope:
     return Polytope._make(An, bn - h)
 
 
-def linear_image(M: Any, P: Polytope) -> Polytope:
+def linear_image(M: ArrayLike, P: Polytope) -> Polytope:
     """Image ``M P = {M x : x in P}`` for M (k, n).
 
     Invertible square M: exact H-representation ``{y : A M^{-1} y <= b}`` (P may be
@@ -119,13 +129,13 @@ def linear_image(M: Any, P: Polytope) -> Polytope:
     return Polytope.from_vertices(P.vertices @ M.T)
 
 
-def preimage(P: Polytope, M: Any) -> Polytope:
+def preimage(P: Polytope, M: ArrayLike) -> Polytope:
     """Preimage ``{x : M x in P}`` for M (n, k): the H-representation ``(A M, b)`` in R^k."""
     M = as_matrix(M, "M", (P.dim, None))
     return Polytope._make(P.A @ M, P.b)
 
 
-def scale(P: Polytope, a: Any) -> Polytope:
+def scale(P: Polytope, a: float) -> Polytope:
     """``a P = {a x : x in P}`` for a real scalar a (negative a reflects; a = 0 gives {0})."""
     a = as_scalar(a, "a")
     n = P.dim
@@ -184,7 +194,7 @@ def convex_hull(*Ps: Polytope) -> Polytope:
     return Polytope.from_vertices(np.vstack([Q.vertices for Q in live]))
 
 
-def scale_about(P: Polytope, c: Any, factor: Any) -> Polytope:
+def scale_about(P: Polytope, c: ArrayLike, factor: float) -> Polytope:
     """``c + factor (P - c)``: inflation (factor > 1) or shrinking about the point c.
 
     With c in the interior of P and factor = 1 + eps this is the inflation docs/theory.md uses to
@@ -196,7 +206,7 @@ def scale_about(P: Polytope, c: Any, factor: Any) -> Polytope:
     return Polytope._make(P.A, f * P.b + (1.0 - f) * (P.A @ c), **cache)
 
 
-def linear_map_support(M: Any, P: Polytope, D: Any) -> float | np.ndarray:
+def linear_map_support(M: ArrayLike, P: Polytope, D: ArrayLike) -> float | np.ndarray:
     """``h_{M P}(d) = h_P(M'd)`` for each row d of D, without forming M P.
 
     Parameters
@@ -216,7 +226,8 @@ def linear_map_support(M: Any, P: Polytope, D: Any) -> float | np.ndarray:
     return P.support(as_matrix(D, "D", (None, M.shape[0])) @ M)
 
 
-def _terms(terms: Any, n: int) -> list[tuple[np.ndarray | None, Any]]:
+def _terms(terms: InclusionTerm | list[InclusionTerm], n: int
+           ) -> list[tuple[np.ndarray | None, Any]]:
     if isinstance(terms, (Polytope, tuple)) or not isinstance(terms, (list,)):
         terms = [terms]
     out: list[tuple[np.ndarray | None, Any]] = []
@@ -236,7 +247,7 @@ def _terms(terms: Any, n: int) -> list[tuple[np.ndarray | None, Any]]:
     return out
 
 
-def inclusion_margin(rhs: Polytope, terms: Any) -> float:
+def inclusion_margin(rhs: Polytope, terms: InclusionTerm | list[InclusionTerm]) -> float:
     """Margin of ``sum_k M_k P_k ⊆ rhs``: ``min_i (b_i - sum_k h_{P_k}(M_k' a_i))``.
 
     The minimum runs over rhs's normalised rows; the inclusion holds iff the margin is >= 0.
@@ -273,36 +284,36 @@ def inclusion_margin(rhs: Polytope, terms: Any) -> float:
 
 
 # ---------------------------------------------------------------------- operator binding
-def _add(self: Polytope, other: Any) -> Polytope:
+def _add(self: Polytope, other: Polytope | ArrayLike) -> Polytope:
     if isinstance(other, Polytope):
         return minkowski_sum(self, other)
     return translate(self, other)
 
 
-def _sub(self: Polytope, other: Any) -> Polytope:
+def _sub(self: Polytope, other: Polytope | ArrayLike) -> Polytope:
     if isinstance(other, Polytope):
         return pontryagin_difference(self, other)
     return translate(self, -as_vector(other, "v", self.dim))
 
 
-def _rsub(self: Polytope, other: Any) -> Polytope:
+def _rsub(self: Polytope, other: ArrayLike) -> Polytope:
     return translate(scale(self, -1.0), other)
 
 
-def _mul(self: Polytope, other: Any) -> Polytope:
+def _mul(self: Polytope, other: float) -> Polytope:
     if np.ndim(other) != 0:
         raise DimensionError(f"a * P needs a scalar a; got shape {np.shape(other)} "
                              "(use M @ P for a linear map)")
     return scale(self, other)
 
 
-def _and(self: Polytope, other: Any) -> Polytope:
+def _and(self: Polytope, other: Polytope) -> Polytope:
     if not isinstance(other, Polytope):
         return NotImplemented
     return intersect(self, other)
 
 
-def _plot(self: Polytope, ax: Any = None, **kw: Any) -> Any:
+def _plot(self: Polytope, ax: Axes | None = None, **kw: Any) -> Polygon:
     from tubempc.sets._plot import plot_polytope  # matplotlib only when plotting
 
     return plot_polytope(self, ax, **kw)

@@ -2,16 +2,22 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from tubempc.errors import DimensionError
 
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.axes import Axes
+    from matplotlib.patches import Polygon
+
+    from tubempc.sets.polytope import Polytope
+
 __all__ = ["plot_polytope"]
 
 
-def plot_polytope(P: Any, ax: Any = None, **kw: Any) -> Any:
+def plot_polytope(P: Polytope, ax: Axes | None = None, **kw: Any) -> Polygon:
     """Fill the polygon P on ``ax`` and return the matplotlib ``Polygon`` artist.
 
     Never calls ``plt.show()``; uses ``plt.gca()`` only when ``ax`` is None. Keyword arguments

@@ -24,6 +24,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from tubempc._validation import as_matrix, as_vector
 from tubempc._validation import readonly as _readonly
@@ -76,7 +77,7 @@ class Polytope:
     __array_ufunc__ = None
     __slots__ = ("_A", "_b", "_An", "_bn", "_trivially_empty", "_cache")
 
-    def __init__(self, A: Any, b: Any) -> None:
+    def __init__(self, A: ArrayLike, b: ArrayLike) -> None:
         A = as_matrix(A, "A")
         b = as_vector(b, "b")
         if b.shape[0] != A.shape[0]:
@@ -102,7 +103,7 @@ class Polytope:
         P._cache.update(cache)
         return P
 
-    def __setattr__(self, name: str, value: Any) -> None:
+    def __setattr__(self, name: str, value: object) -> None:
         raise AttributeError(f"Polytope is immutable; cannot set {name!r}")
 
     def __reduce__(self) -> tuple[type, tuple[np.ndarray, np.ndarray]]:
@@ -111,7 +112,7 @@ class Polytope:
 
     # ------------------------------------------------------------------ constructors
     @classmethod
-    def box(cls, lb: Any, ub: Any) -> Polytope:
+    def box(cls, lb: ArrayLike, ub: ArrayLike) -> Polytope:
         """The axis-aligned box ``{x : lb <= x <= ub}``.
 
         If some ``lb_i > ub_i`` the result is the empty Polytope (``is_empty`` True), not an
@@ -128,7 +129,7 @@ class Polytope:
                          empty=False, bounded=True)
 
     @classmethod
-    def from_vertices(cls, V: Any) -> Polytope:
+    def from_vertices(cls, V: ArrayLike) -> Polytope:
         """Convex hull of the rows of ``V`` (k, n), k >= 1.
 
         Lower-dimensional point sets (a segment in R^2, a single point) give a flat Polytope
@@ -270,7 +271,7 @@ class Polytope:
                 out[i] = -res.fun
         return out
 
-    def support(self, D: Any) -> float | np.ndarray:
+    def support(self, D: ArrayLike) -> float | np.ndarray:
         """Support function ``h_P(d) = max_{x in P} d'x``.
 
         Parameters
@@ -486,17 +487,17 @@ class Polytope:
         return keep
 
     # ------------------------------------------------------------------ membership, inclusion
-    def contains(self, x: Any) -> bool:
+    def contains(self, x: ArrayLike) -> bool:
         """``a_i'x <= b_i + CONTAINS_TOL`` for every normalised row (``x in P``)."""
         x = as_vector(x, "x", self.dim)
         if self._trivially_empty:
             return False
         return bool(np.all(self._An @ x <= self._bn + CONTAINS_TOL))
 
-    def __contains__(self, x: Any) -> bool:
+    def __contains__(self, x: ArrayLike) -> bool:
         return self.contains(x)
 
-    def contains_points(self, X: Any) -> np.ndarray:
+    def contains_points(self, X: ArrayLike) -> np.ndarray:
         """Vectorised :meth:`contains` for the rows of X (k, n): bool array (k,)."""
         X = as_matrix(X, "X", (None, self.dim))
         if self._trivially_empty:
@@ -550,7 +551,7 @@ class Polytope:
         h = self._support_raw(np.vstack([eye, -eye]))
         return -h[self.dim:], h[:self.dim]
 
-    def sample(self, k: int, rng: Any = None) -> np.ndarray:
+    def sample(self, k: int, rng: np.random.Generator | int | None = None) -> np.ndarray:
         """k points inside P (k, n), for tests: not uniformly distributed.
 
         Half are uniform in P (rejection from the bounding box, when P is full-dimensional),
@@ -586,13 +587,13 @@ class Polytope:
         return np.vstack(out)[:k]
 
 
-def _check_dim(n: Any) -> int:
+def _check_dim(n: object) -> int:
     if isinstance(n, (bool, np.bool_)) or not isinstance(n, (int, np.integer)) or n < 1:
         raise DimensionError(f"n must be a positive integer dimension; got {n!r}")
     return int(n)
 
 
-def _check_same_dim(P: Polytope, Q: Any, name: str) -> Polytope:
+def _check_same_dim(P: Polytope, Q: object, name: str) -> Polytope:
     if not isinstance(Q, Polytope):
         raise DimensionError(f"{name} must be a Polytope; got {type(Q).__name__}")
     if Q.dim != P.dim:

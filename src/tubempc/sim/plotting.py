@@ -9,7 +9,8 @@ Nothing here calls ``plt.show()``: the functions draw on axes and return them.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -17,6 +18,8 @@ from tubempc.errors import DimensionError
 from tubempc.sim._sets import bounding_interval, hrep, vertices_of
 
 if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.axes import Axes
+
     from tubempc.sim.result import SimulationResult
 
 __all__ = ["plot_states", "plot_inputs", "COLORS"]
@@ -36,7 +39,7 @@ COLORS: dict[str, str] = {
 }
 
 
-def _new_axes(n: int) -> Any:
+def _new_axes(n: int) -> list[Axes]:
     import matplotlib.pyplot as plt
 
     _, axes = plt.subplots(n, 1, squeeze=False, sharex=True)
@@ -49,7 +52,7 @@ def _ordered_polygon(V: np.ndarray) -> np.ndarray:
     return V[np.argsort(np.arctan2(V[:, 1] - c[1], V[:, 0] - c[0]))]
 
 
-def _draw_tubes(ax: Any, res: SimulationResult, dims: tuple[int, int]) -> None:
+def _draw_tubes(ax: Axes, res: SimulationResult, dims: tuple[int, int]) -> None:
     from matplotlib.patches import Polygon
 
     drawn: dict[tuple[int, str], np.ndarray] = {}
@@ -69,8 +72,9 @@ def _draw_tubes(ax: Any, res: SimulationResult, dims: tuple[int, int]) -> None:
                                  facecolor=COLORS[attr], edgecolor=COLORS[attr], lw=0.5))
 
 
-def plot_states(res: SimulationResult, ax: Any = None, *, dims: tuple[int, int] = (0, 1),
-                tubes: bool = False, legend: bool = True) -> Any:
+def plot_states(res: SimulationResult, ax: Axes | None = None, *,
+                dims: tuple[int, int] = (0, 1), tubes: bool = False,
+                legend: bool = True) -> Axes:
     """Plot x (yellow), xhat (red) and xbar (blue) in the plane of state coordinates ``dims``
     (the report's Fig. 4.4); for a scalar state, against time. With ``tubes=True`` (and the
     controller's stage sets recorded), St_i is drawn around each xhat_k (cyan) and Sb_i around
@@ -109,7 +113,8 @@ def plot_states(res: SimulationResult, ax: Any = None, *, dims: tuple[int, int] 
     return ax
 
 
-def plot_inputs(res: SimulationResult, ax: Any = None, *, legend: bool = True) -> Any:
+def plot_inputs(res: SimulationResult, ax: Axes | Sequence[Axes] | None = None, *,
+                legend: bool = True) -> list[Axes]:
     """Plot u (red) and ubar (blue) over time, one axes per input, with the values outside the
     input constraint shaded yellow (the report's Fig. 4.5). For a U that is not a box, the
     shaded band of each input is outside U's bounding interval in that coordinate.

@@ -2,13 +2,21 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from tubempc._validation import as_square
 from tubempc.control.report import MARGIN_CONVENTION as _CONVENTION
+
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.axes import Axes
+
+    from tubempc.control.online import StagedDesign
+    from tubempc.systems.lpv import HalfspaceSet
 
 __all__ = ["SimulationResult", "FLAG_NAMES", "MARGIN_CONVENTION"]
 
@@ -100,9 +108,9 @@ class SimulationResult:
     tol: float
     steps: int
     stop_reason: str | None
-    tubes: Any = None
-    X: Any = None
-    U: Any = None
+    tubes: StagedDesign | None = None
+    X: HalfspaceSet | None = None
+    U: HalfspaceSet | None = None
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -147,10 +155,10 @@ class SimulationResult:
         return self.stop_reason is None and not any(self.violations().values())
 
     # -- costs ------------------------------------------------------------------------------
-    def _weights(self, Q: Any, R: Any) -> tuple[np.ndarray, np.ndarray]:
+    def _weights(self, Q: ArrayLike, R: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         return (as_square(Q, "Q", self.x.shape[1]), as_square(R, "R", self.u.shape[1]))
 
-    def nominal_cost(self, Q: Any, R: Any) -> float:
+    def nominal_cost(self, Q: ArrayLike, R: ArrayLike) -> float:
         """sum_k (xbar_k' Q xbar_k + ubar_k' R ubar_k) over the steps run: the performance cost
         of the report's Table 4.1 (it sums from k = 1; here k counts the run's steps 0..T-1,
         the nominal pair of the first step included). NaN if a step has no nominal pair."""
@@ -158,22 +166,23 @@ class SimulationResult:
         return float(np.einsum("ki,ij,kj->", self.xbar, Q, self.xbar)
                      + np.einsum("ki,ij,kj->", self.ubar, R, self.ubar))
 
-    def true_cost(self, Q: Any, R: Any) -> float:
+    def true_cost(self, Q: ArrayLike, R: ArrayLike) -> float:
         """sum_k (x_k' Q x_k + u_k' R u_k), k = 0..T-1: the cost the plant actually incurs."""
         Q, R = self._weights(Q, R)
         x = self.x[:-1]
         return float(np.einsum("ki,ij,kj->", x, Q, x) + np.einsum("ki,ij,kj->", self.u, R, self.u))
 
     # -- plots ------------------------------------------------------------------------------
-    def plot(self, ax: Any = None, *, dims: tuple[int, int] = (0, 1), tubes: bool = False,
-             legend: bool = True) -> Any:
+    def plot(self, ax: Axes | None = None, *, dims: tuple[int, int] = (0, 1),
+             tubes: bool = False, legend: bool = True) -> Axes:
         """State-space trajectories as in the report's Fig. 4.4; see
         :func:`tubempc.sim.plotting.plot_states`."""
         from tubempc.sim.plotting import plot_states
 
         return plot_states(self, ax, dims=dims, tubes=tubes, legend=legend)
 
-    def plot_inputs(self, ax: Any = None, *, legend: bool = True) -> Any:
+    def plot_inputs(self, ax: Axes | Sequence[Axes] | None = None, *, legend: bool = True
+                    ) -> list[Axes]:
         """Inputs over time as in the report's Fig. 4.5; see
         :func:`tubempc.sim.plotting.plot_inputs`."""
         from tubempc.sim.plotting import plot_inputs

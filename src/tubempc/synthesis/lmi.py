@@ -20,11 +20,13 @@ bounded (FACTS: log-det over homogeneous LMIs is unbounded otherwise).  Solver: 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, TypeVar
 
 import cvxpy as cp
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.linalg import solve_discrete_are
 
 from tubempc._validation import as_matrix, as_scalar
@@ -32,10 +34,16 @@ from tubempc._validation import readonly as _ro
 from tubempc.errors import DimensionError, InfeasibleDesignError
 from tubempc.tolerances import LMI_STRICTNESS
 
+if TYPE_CHECKING:  # pragma: no cover
+    from tubempc.systems import LPVSystem
+    from tubempc.systems.lpv import StateSpaceLike
+
 __all__ = ["GainResult", "StabilityCertificate", "robust_feedback_gain",
            "robust_observer_gain", "is_robustly_stable", "dlqr", "lyapunov_rate"]
 
 _OK = ("optimal", "optimal_inaccurate")
+#: A numeric matrix or a cvxpy matrix expression (both have + and .T).
+_Matrix = TypeVar("_Matrix", np.ndarray, cp.Expression)
 #: bisection steps for the smallest common-Lyapunov decay rate (resolution 2^-12 of the
 #: bracket; the rate reported is that of the final P, computed exactly, not the bracket).
 _BISECTION_STEPS = 12
@@ -76,7 +84,8 @@ class StabilityCertificate:
     rate: float
 
 
-def _vertices(system: Any, A: Any, B_or_C: Any, attr: str) -> tuple[list, list]:
+def _vertices(system: LPVSystem | None, A: Sequence[ArrayLike] | None,
+              B_or_C: Sequence[ArrayLike] | None, attr: str) -> tuple[list, list]:
     if system is not None:
         return list(system.A), list(getattr(system, attr))
     A_l = [as_matrix(a, f"A[{k}]") for k, a in enumerate(A)]
@@ -101,12 +110,14 @@ def _solve(prob: cp.Problem, what: str) -> str:
     return str(prob.status)
 
 
-def _sym(M: Any) -> Any:
+def _sym(M: _Matrix) -> _Matrix:
     return 0.5 * (M + M.T)
 
 
-def robust_feedback_gain(system: Any = None, rate: float = 0.99, *, A: Any = None,
-                         B: Any = None, objective: str = "min_norm") -> GainResult:
+def robust_feedback_gain(system: LPVSystem | None = None, rate: float = 0.99, *,
+                         A: Sequence[ArrayLike] | None = None,
+                         B: Sequence[ArrayLike] | None = None,
+                         objective: str = "min_norm") -> GainResult:
     """State feedback K with (A_j + B_j K)' P (A_j + B_j K) <= rate^2 P for all j (eq. 3.9).
 
     Parameters
@@ -137,8 +148,10 @@ def robust_feedback_gain(system: Any = None, rate: float = 0.99, *, A: Any = Non
     return GainResult(_ro(K), _ro(_sym(P)), rate, status)
 
 
-def robust_observer_gain(system: Any = None, rate: float = 0.99, *, A: Any = None,
-                         C: Any = None, objective: str = "min_norm") -> GainResult:
+def robust_observer_gain(system: LPVSystem | None = None, rate: float = 0.99, *,
+                         A: Sequence[ArrayLike] | None = None,
+                         C: Sequence[ArrayLike] | None = None,
+                         objective: str = "min_norm") -> GainResult:
     """Observer gain L with (A_j - L C_j)' P (A_j - L C_j) <= rate^2 P for all j (eq. 3.4).
 
     ``objective="min_norm"`` minimises a bound on |G|_2 with G = P L and P >= I; see
@@ -156,7 +169,8 @@ def robust_observer_gain(system: Any = None, rate: float = 0.99, *, A: Any = Non
     return GainResult(_ro(L), _ro(Pv), rate, status)
 
 
-def _decay_problem(X: Any, maps: list[Any], gain: Any, rate: float, objective: str,
+def _decay_problem(X: cp.Variable, maps: list[cp.Expression], gain: cp.Variable, rate: float,
+                   objective: str,
                    what: str) -> str:
     """Solve the decay-rate LMIs [[rate^2 X, M_j'], [M_j, X]] > 0 with X >= I (the congruence /
     Schur form of eqs. 3.4 and 3.9: X is Y = P^-1 for feedback, P for the observer, M_j the
@@ -200,7 +214,7 @@ def _common_lyapunov(M_list: list[np.ndarray], rate: float) -> np.ndarray | None
     return Pv
 
 
-def lyapunov_rate(M: Any, P: Any) -> float:
+def lyapunov_rate(M: Sequence[ArrayLike], P: ArrayLike) -> float:
     """Smallest rho with M_j' P M_j <= rho^2 P for all j (generalised eigenvalues)."""
     Pm = as_matrix(P, "P")
     Li = np.linalg.inv(np.linalg.cholesky(_sym(Pm)))
@@ -209,7 +223,8 @@ def lyapunov_rate(M: Any, P: Any) -> float:
                      for m in mats))
 
 
-def is_robustly_stable(M: Any, max_rate: float = 1.0) -> StabilityCertificate:
+def is_robustly_stable(M: Sequence[ArrayLike] | ArrayLike, max_rate: float = 1.0
+                       ) -> StabilityCertificate:
     """Is there a common P with M_j' P M_j < rho^2 P for all j, rho < max_rate?
 
     Bisection on rho (12 steps) over [max spectral radius, max_rate), each step an LMI
@@ -246,7 +261,8 @@ def is_robustly_stable(M: Any, max_rate: float = 1.0) -> StabilityCertificate:
     return StabilityCertificate(True, _ro(best), lyapunov_rate(mats, best))
 
 
-def dlqr(*args: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def dlqr(*args: ArrayLike | LPVSystem | StateSpaceLike
+         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Discrete LQR, python-control style: ``dlqr(A, B, Q, R)`` or ``dlqr(sys, Q, R)``.
 
     ``sys`` may be a StateSpace-like (A, B attributes) or an :class:`LPVSystem` (its nominal
@@ -280,7 +296,7 @@ def dlqr(*args: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return K, S, E
 
 
-def kalman_observer_gain(system: Any) -> np.ndarray:
+def kalman_observer_gain(system: LPVSystem) -> np.ndarray:
     """Steady-state Kalman predictor gain of the nominal model, ``xhat+ = A xhat + B u +
     L (y - C xhat)`` (Anderson & Moore 1979, ch. 4), with the covariances of uniform w and v on
     the boxes that bound W and V (half-width^2 / 3 per coordinate).

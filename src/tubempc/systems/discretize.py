@@ -11,9 +11,8 @@ both read off one matrix exponential of the augmented matrix [[Ac, Bc], [0, 0]] 
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.linalg import expm
 
 from tubempc._validation import as_matrix, as_scalar
@@ -22,7 +21,7 @@ from tubempc.errors import DimensionError
 __all__ = ["c2d_zoh", "c2d_euler", "c2d"]
 
 
-def _check_pair(Ac: Any, Bc: Any, dt: Any) -> tuple[np.ndarray, np.ndarray, float]:
+def _check_pair(Ac: ArrayLike, Bc: ArrayLike, dt: float) -> tuple[np.ndarray, np.ndarray, float]:
     Ac = as_matrix(Ac, "Ac")
     if Ac.shape[0] != Ac.shape[1]:
         raise DimensionError(f"Ac must be square; got shape {Ac.shape}")
@@ -31,7 +30,7 @@ def _check_pair(Ac: Any, Bc: Any, dt: Any) -> tuple[np.ndarray, np.ndarray, floa
     return Ac, Bc, dt
 
 
-def c2d_zoh(Ac: Any, Bc: Any, dt: float) -> tuple[np.ndarray, np.ndarray]:
+def c2d_zoh(Ac: ArrayLike, Bc: ArrayLike, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold discretisation of ``dx/dt = Ac x + Bc u``.
 
     Parameters
@@ -55,7 +54,7 @@ def c2d_zoh(Ac: Any, Bc: Any, dt: float) -> tuple[np.ndarray, np.ndarray]:
     return E[:n, :n].copy(), E[:n, n:].copy()
 
 
-def c2d_euler(Ac: Any, Bc: Any, dt: float) -> tuple[np.ndarray, np.ndarray]:
+def c2d_euler(Ac: ArrayLike, Bc: ArrayLike, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Forward-Euler discretisation ``A = I + dt Ac``, ``B = dt Bc``.
 
     Euler is what the report uses for the CSTR design model (case 1.2); it keeps the
@@ -66,7 +65,8 @@ def c2d_euler(Ac: Any, Bc: Any, dt: float) -> tuple[np.ndarray, np.ndarray]:
     return np.eye(Ac.shape[0]) + dt * Ac, dt * Bc
 
 
-def c2d(Ac: Any, Bc: Any, dt: float, method: str = "zoh") -> tuple[np.ndarray, np.ndarray]:
+def c2d(Ac: ArrayLike, Bc: ArrayLike, dt: float, method: str = "zoh"
+        ) -> tuple[np.ndarray, np.ndarray]:
     """Dispatch to :func:`c2d_zoh` (``method="zoh"``) or :func:`c2d_euler` (``"euler"``)."""
     if method == "zoh":
         return c2d_zoh(Ac, Bc, dt)

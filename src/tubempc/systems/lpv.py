@@ -10,9 +10,11 @@ that, so this module does not depend on the set layer's algorithms.
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Callable, Sequence
+from typing import Protocol
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.optimize import linprog
 
 from tubempc._validation import as_matrix, as_vector
@@ -26,10 +28,37 @@ from tubempc.systems.discretize import c2d
 from tubempc.systems.parameters import ParameterBox
 from tubempc.tolerances import CONTAINS_TOL, RANK_REL_TOL, SIMPLEX_TOL
 
-__all__ = ["LPVSystem", "is_statespace", "controllable", "observable"]
+__all__ = ["LPVSystem", "is_statespace", "controllable", "observable", "HalfspaceSet",
+           "StateSpaceLike", "VertexMatrices"]
 
 
-def is_statespace(obj: Any) -> bool:
+class HalfspaceSet(Protocol):
+    """A polytope by its H-representation ``{x : A x <= b}`` (e.g. a
+    :class:`tubempc.sets.Polytope`): the duck type of the system's sets."""
+
+    @property
+    def A(self) -> np.ndarray: ...
+
+    @property
+    def b(self) -> np.ndarray: ...
+
+
+class StateSpaceLike(Protocol):
+    """A discrete-time ``control.StateSpace``-like model (attributes A, B, C, D and dt)."""
+
+    A: ArrayLike
+    B: ArrayLike
+    C: ArrayLike
+    D: ArrayLike
+    dt: float | bool | None
+
+
+#: Vertex matrices: a list of matrices, a (J, r, c) array, one matrix meaning the same for
+#: every vertex, or StateSpace-like models (their A, B or C is read).
+VertexMatrices = ArrayLike | Sequence[ArrayLike | StateSpaceLike] | StateSpaceLike
+
+
+def is_statespace(obj: object) -> bool:
     """True for a ``control.StateSpace``-like object (attributes A, B, C, D and dt)."""
     return all(hasattr(obj, a) for a in ("A", "B", "C", "D", "dt")) and not isinstance(
         obj, np.ndarray)
@@ -57,7 +86,7 @@ def observable(A: np.ndarray, C: np.ndarray) -> bool:
     return controllable(A.T, C.T)
 
 
-def _matrix_list(x: Any, name: str, attr: str, J: int | None) -> list[np.ndarray]:
+def _matrix_list(x: VertexMatrices, name: str, attr: str, J: int | None) -> list[np.ndarray]:
     """Vertex matrices from a list (of arrays or StateSpace-likes), a 3-D array, or one matrix
     meaning the same for every vertex (then repeated J times)."""
     if is_statespace(x):
@@ -87,7 +116,7 @@ def _matrix_list(x: Any, name: str, attr: str, J: int | None) -> list[np.ndarray
     return out
 
 
-def _hrep(P: Any, name: str, n: int) -> tuple[np.ndarray, np.ndarray]:
+def _hrep(P: object, name: str, n: int) -> tuple[np.ndarray, np.ndarray]:
     if not (hasattr(P, "A") and hasattr(P, "b")):
         raise DimensionError(f"{name} must be a polytope with attributes A, b; got "
                              f"{type(P).__name__}")
@@ -111,7 +140,7 @@ def _max_lp(c: np.ndarray, A: np.ndarray, b: np.ndarray) -> float:
                       status=res.status)
 
 
-def _check_set(P: Any, name: str, n: int, *, interior: bool, bounded: bool) -> None:
+def _check_set(P: object, name: str, n: int, *, interior: bool, bounded: bool) -> None:
     A, b = _hrep(P, name, n)
     norms = np.linalg.norm(A, axis=1)
     zero = norms == 0.0
@@ -161,8 +190,9 @@ class LPVSystem:
         U, W or V unbounded.
     """
 
-    def __init__(self, A: Any, B: Any = None, C: Any = None, *, X: Any, U: Any, W: Any,
-                 V: Any, nominal: Any = None) -> None:
+    def __init__(self, A: VertexMatrices, B: VertexMatrices | None = None,
+                 C: VertexMatrices | None = None, *, X: HalfspaceSet, U: HalfspaceSet,
+                 W: HalfspaceSet, V: HalfspaceSet, nominal: ArrayLike | None = None) -> None:
         src = A if isinstance(A, (list, tuple)) else [A]
         if B is None and src and all(is_statespace(s) for s in src):
             B = [s.B for s in src]
@@ -237,7 +267,7 @@ class LPVSystem:
         """Nominal C."""
         return self.matrices(self._nominal)[2]
 
-    def check_weights(self, lam: Any, name: str = "lam") -> np.ndarray:
+    def check_weights(self, lam: ArrayLike, name: str = "lam") -> np.ndarray:
         """Validate simplex weights: shape (J,), >= -SIMPLEX_TOL, summing to 1 within SIMPLEX_TOL.
 
         Returns a float copy clipped to >= 0 and renormalised.
@@ -249,7 +279,7 @@ class LPVSystem:
         w = np.clip(w, 0.0, None)
         return w / w.sum()
 
-    def matrices(self, lam: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def matrices(self, lam: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(A(lam), B(lam), C(lam))`` as convex combinations of the vertices."""
         w = self.check_weights(lam)
         return (np.tensordot(w, self._A, axes=1), np.tensordot(w, self._B, axes=1),
@@ -267,8 +297,9 @@ class LPVSystem:
 
     # --- constructors -----------------------------------------------------------------------
     @classmethod
-    def from_statespace(cls, systems: Any, *, X: Any, U: Any, W: Any, V: Any,
-                        nominal: Any = None) -> LPVSystem:
+    def from_statespace(cls, systems: StateSpaceLike | Sequence[StateSpaceLike], *,
+                        X: HalfspaceSet, U: HalfspaceSet, W: HalfspaceSet, V: HalfspaceSet,
+                        nominal: ArrayLike | None = None) -> LPVSystem:
         """Build from a list of discrete-time ``control.StateSpace``-like vertex models.
 
         Raises
@@ -294,9 +325,10 @@ class LPVSystem:
                    X=X, U=U, W=W, V=V, nominal=nominal)
 
     @classmethod
-    def from_continuous(cls, Ac_list: Any, Bc_list: Any, C: Any, dt: float, *,
-                        method: str = "zoh", X: Any, U: Any, W: Any, V: Any,
-                        nominal: Any = None) -> LPVSystem:
+    def from_continuous(cls, Ac_list: VertexMatrices, Bc_list: VertexMatrices,
+                        C: VertexMatrices, dt: float, *, method: str = "zoh",
+                        X: HalfspaceSet, U: HalfspaceSet, W: HalfspaceSet, V: HalfspaceSet,
+                        nominal: ArrayLike | None = None) -> LPVSystem:
         """Discretise continuous-time vertex models (``method`` "zoh" or "euler").
 
         Note that zero-order hold is not affine in Ac: the polytope of the discretised vertices
@@ -313,8 +345,11 @@ class LPVSystem:
                    nominal=nominal)
 
     @classmethod
-    def from_parameter_box(cls, fun: Any, box: ParameterBox, *, X: Any, U: Any, W: Any,
-                           V: Any, nominal_parameter: Any = None) -> LPVSystem:
+    def from_parameter_box(cls, fun: Callable[[np.ndarray], tuple[ArrayLike, ArrayLike,
+                                                                    ArrayLike]],
+                           box: ParameterBox, *, X: HalfspaceSet, U: HalfspaceSet,
+                           W: HalfspaceSet, V: HalfspaceSet,
+                           nominal_parameter: ArrayLike | None = None) -> LPVSystem:
         """Vertices ``fun(corner) -> (A, B, C)`` over a :class:`ParameterBox`.
 
         Exact for models multi-affine in the parameters (see :mod:`.parameters`); the nominal

@@ -13,12 +13,16 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TypeVar
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from tubempc._validation import as_vector
 from tubempc.errors import DimensionError
+
+#: What a corner function returns (e.g. the vertex matrices (A, B, C)).
+_T = TypeVar("_T")
 
 __all__ = ["ParameterBox"]
 
@@ -42,7 +46,7 @@ class ParameterBox:
     lower: np.ndarray
     upper: np.ndarray
 
-    def __init__(self, lower: Any, upper: Any) -> None:
+    def __init__(self, lower: ArrayLike, upper: ArrayLike) -> None:
         lo = as_vector(lower, "lower")
         hi = as_vector(upper, "upper", lo.size)
         if not np.all(hi > lo):
@@ -72,7 +76,7 @@ class ParameterBox:
         """The centre of the box (its weights are 2^-q each)."""
         return 0.5 * (self.lower + self.upper)
 
-    def weights(self, theta: Any) -> np.ndarray:
+    def weights(self, theta: ArrayLike) -> np.ndarray:
         """Multilinear interpolation weights of ``theta`` over the corners.
 
         Returns
@@ -99,6 +103,6 @@ class ParameterBox:
                 w[c] *= t[k] if (c >> k) & 1 else 1.0 - t[k]
         return w
 
-    def vertex_values(self, fun: Callable[[np.ndarray], Any]) -> list[Any]:
+    def vertex_values(self, fun: Callable[[np.ndarray], _T]) -> list[_T]:
         """``fun`` evaluated at every corner, in corner order."""
         return [fun(np.array(c)) for c in self.corners]

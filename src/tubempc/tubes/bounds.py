@@ -26,9 +26,9 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
 
 from tubempc.errors import DimensionError, SolverError
@@ -46,7 +46,11 @@ from tubempc.tolerances import (
     RCI_VOLUME_STALL,
 )
 
-__all__ = ["RCIBound", "maximal_rci_outer", "set_volume", "DEFAULT_MAX_ITER"]
+__all__ = ["RCIBound", "maximal_rci_outer", "set_volume", "DEFAULT_MAX_ITER", "BoundingBox"]
+
+#: A box bounding the search: a bounded Polytope, or a pair (lb, ub) of (n,) arrays or of
+#: scalars (the same bound on every state).
+BoundingBox = Polytope | tuple[ArrayLike, ArrayLike]
 
 #: Default cap on the iterations of :func:`maximal_rci_outer`. The recursion converges
 #: linearly (geometrically, at the contraction rate of the best controller); 2-state systems of
@@ -127,7 +131,7 @@ class RCIBound:
         return bool(self.set.is_bounded)
 
 
-def _as_polytope(P: Any, name: str, n: int) -> Polytope:
+def _as_polytope(P: object, name: str, n: int) -> Polytope:
     if isinstance(P, Polytope):
         Q = P
     elif hasattr(P, "A") and hasattr(P, "b"):
@@ -139,7 +143,7 @@ def _as_polytope(P: Any, name: str, n: int) -> Polytope:
     return Q
 
 
-def _check_box(box: Any, n: int) -> Polytope | None:
+def _check_box(box: BoundingBox | None, n: int) -> Polytope | None:
     if box is None:
         return None
     if isinstance(box, Polytope):
@@ -313,7 +317,8 @@ def _stall(C: Polytope, nxt: Polytope) -> float:
 
 
 def maximal_rci_outer(system: LPVSystem, *, max_iter: int = DEFAULT_MAX_ITER,
-                      tol: float = RCI_CONVERGENCE_TOL, bounding_box: Any = None,
+                      tol: float = RCI_CONVERGENCE_TOL,
+                      bounding_box: BoundingBox | None = None,
                       max_vertices: int | None = RCI_MAX_VERTICES,
                       time_limit: float | None = None,
                       progress: Callable[..., None] | None = None) -> RCIBound:

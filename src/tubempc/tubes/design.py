@@ -19,10 +19,11 @@ CERTIFICATE_MARGIN raises :class:`~tubempc.errors.InfeasibleDesignError`.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from typing import Any
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from tubempc._validation import as_matrix, as_scalar, as_vector
 from tubempc._validation import readonly as _ro
@@ -49,7 +50,17 @@ from tubempc.tubes._build import (
 )
 from tubempc.tubes.sequence import TubeSequence, TubeStage, certify_sequence
 
-__all__ = ["build_tubes", "design_tubes", "default_region_shape", "mismatch_coordinates"]
+__all__ = ["build_tubes", "design_tubes", "default_region_shape", "mismatch_coordinates",
+           "Gains", "Template"]
+
+if TYPE_CHECKING:  # pragma: no cover
+    from tubempc.systems import LPVSystem
+
+#: Stage gains as given: one matrix for every stage, a list of one per stage, or an (N, r, c)
+#: array.
+Gains = ArrayLike | Sequence[ArrayLike]
+#: A tube template: the number of directions (2-D) or the unit directions themselves (k, n).
+Template = int | ArrayLike
 
 #: Tightening slack of T1 and F1: CONSTRAINT_SHRINK for the QP solver's primal tolerance plus
 #: CERTIFICATE_MARGIN, so the certified margin is >= CERTIFICATE_MARGIN even for a point that a
@@ -64,14 +75,14 @@ _SB1_FRACTION = 0.1
 
 
 
-def mismatch_coordinates(system: Any) -> np.ndarray:
+def mismatch_coordinates(system: LPVSystem) -> np.ndarray:
     """Indices k of the states whose column of some A_j - Abar is non-zero (the states the
     model mismatch depends on)."""
     dA = system.A - system.A_nominal[None]
     return np.flatnonzero(np.any(np.abs(dA) > 0.0, axis=(0, 1)))
 
 
-def default_region_shape(system: Any) -> Polytope:
+def default_region_shape(system: LPVSystem) -> Polytope:
     """R(1) = {x : |x_k| <= s_k for the mismatch coordinates k}, s_k the distance from 0 to
     the nearest finite bound of X along ±e_k (1 if X is unbounded both ways).
 
@@ -111,7 +122,7 @@ def _tighten(P: Polytope, supports: np.ndarray, slack: float) -> tuple[np.ndarra
     return An, bn - supports - slack
 
 
-def _gain_list(g: Any, N: int, name: str, shape: tuple[int, int]) -> list[np.ndarray]:
+def _gain_list(g: Gains, N: int, name: str, shape: tuple[int, int]) -> list[np.ndarray]:
     arr = np.asarray(g, dtype=float) if not isinstance(g, (list, tuple)) else None
     if arr is not None and arr.ndim == 2:
         items = [g] * N
@@ -143,7 +154,7 @@ def _lmi_check(mats: list[np.ndarray], what: str, stage: int,
 _ADAPTED_COUNT = {2: 16, 3: 40}
 
 
-def _adaptive_template(sys: Any, L: np.ndarray, K: np.ndarray) -> np.ndarray:
+def _adaptive_template(sys: LPVSystem, L: np.ndarray, K: np.ndarray) -> np.ndarray:
     """Axis-and-diagonal rows plus rows adapted to the stationary error dynamics: the common
     Lyapunov functions of A_j - L C_j (St_N) and A_j + B_j K (Sb_N), see
     :func:`._build.lyapunov_directions`. The default template from 3 states on."""
@@ -197,10 +208,11 @@ def _stability(mats: list[np.ndarray]) -> np.ndarray | None:
     return _STABILITY_CACHE[key]
 
 
-def build_tubes(system: Any, Q: Any, R: Any, initial_error: Polytope, observer_gains: Any,
-                feedback_gains: Any, regions: Sequence[Polytope], *,
+def build_tubes(system: LPVSystem, Q: ArrayLike, R: ArrayLike, initial_error: Polytope,
+                observer_gains: Gains, feedback_gains: Gains, regions: Sequence[Polytope], *,
                 initial_control_error: Polytope | None = None, horizon: int | None = None,
-                template: Any = None, check_lmi: bool = True, mismatch: bool = True,
+                template: Template | None = None, check_lmi: bool = True,
+                mismatch: bool = True,
                 parameters: dict | None = None) -> TubeSequence:
     """Build (without certifying) the tube sequence for explicit gains and outer regions.
 
@@ -385,7 +397,8 @@ def build_tubes(system: Any, Q: Any, R: Any, initial_error: Polytope, observer_g
                         _ro(R), horizon, _ro(D), dict(parameters or {}))
 
 
-def _regions_from(system: Any, N: int, regions: Any, region_sizes: Any,
+def _regions_from(system: LPVSystem, N: int, regions: Sequence[Polytope] | None,
+                  region_sizes: ArrayLike | None,
                   region_shape: Polytope | None) -> list[Polytope] | None:
     if regions is not None:
         regs = list(regions)
@@ -405,12 +418,14 @@ def _regions_from(system: Any, N: int, regions: Any, region_sizes: Any,
     return [float(ri) * shape for ri in r]
 
 
-def design_tubes(system: Any, Q: Any, R: Any, stages: int, initial_error: Polytope, *,
-                 observer_gains: Any = None, feedback_gains: Any = None, regions: Any = None,
-                 region_sizes: Any = None, region_shape: Polytope | None = None,
+def design_tubes(system: LPVSystem, Q: ArrayLike, R: ArrayLike, stages: int,
+                 initial_error: Polytope, *, observer_gains: Gains | None = None,
+                 feedback_gains: Gains | None = None, regions: Sequence[Polytope] | None = None,
+                 region_sizes: ArrayLike | None = None, region_shape: Polytope | None = None,
                  initial_control_error: Polytope | None = None, horizon: int | None = None,
-                 template: Any = None, start: Any = None, starts: Any = None,
-                 progress: Any = None, search_options: dict | None = None) -> TubeSequence:
+                 template: Template | None = None, start: ArrayLike | None = None,
+                 starts: ArrayLike | None = None, progress: Callable[[str], None] | None = None,
+                 search_options: dict[str, Any] | None = None) -> TubeSequence:
     """Design and certify the tube sequence of docs/theory.md.
 
     Explicit choices (``observer_gains``, ``feedback_gains``, ``regions`` or ``region_sizes``)

@@ -15,7 +15,7 @@ a *lower bound* of the domain's volume that grows with it, at the price of a few
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
@@ -23,6 +23,10 @@ from scipy.spatial import ConvexHull, QhullError
 from tubempc.errors import SolverError
 from tubempc.sets._lp import INFEASIBLE, OPTIMAL, solve_lp
 from tubempc.tubes._build import sphere_directions
+
+if TYPE_CHECKING:  # pragma: no cover
+    from tubempc.systems import LPVSystem
+    from tubempc.tubes.sequence import TubeSequence
 
 __all__ = ["domain_directions", "domain_extents", "inner_domain_volume"]
 
@@ -37,7 +41,7 @@ def domain_directions(n: int) -> np.ndarray:
     return sphere_directions(n, _DIRECTIONS.get(n, 0))
 
 
-def _stage_lp(seq: Any, system: Any, horizon: int) -> tuple:
+def _stage_lp(seq: TubeSequence, system: LPVSystem, horizon: int) -> tuple:
     """Rows (A_ub, b_ub, A_eq) of the stage-1 feasibility LP in z = (xbar, ubar) plus a last
     column for t, with the Sb_1 rows (which hold xhat = t d) returned apart."""
     nx, nu = system.nx, system.nu
@@ -70,7 +74,7 @@ def _stage_lp(seq: Any, system: Any, horizon: int) -> tuple:
     return np.vstack(rows), np.concatenate(rhs), np.vstack(eq), S, Sb, nz
 
 
-def domain_extents(seq: Any, system: Any, horizon: int,
+def domain_extents(seq: TubeSequence, system: LPVSystem, horizon: int,
                    directions: np.ndarray | None = None) -> np.ndarray:
     """t_k = max {t >= 0 : t d_k is a feasible start of stage 1}, one LP per direction
     (0 where even the origin is infeasible)."""
@@ -95,7 +99,7 @@ def domain_extents(seq: Any, system: Any, horizon: int,
     return out
 
 
-def inner_domain_volume(seq: Any, system: Any, horizon: int,
+def inner_domain_volume(seq: TubeSequence, system: LPVSystem, horizon: int,
                         directions: np.ndarray | None = None) -> float:
     """Volume (area in 2-D) of the hull of the extreme points t_k d_k: a lower bound of the
     domain of attraction's measure (module notes); 0 when the hull is flat."""

@@ -13,13 +13,18 @@ to return a tidy witness.  This is also the membership test of the domain of att
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from tubempc._validation import as_scalar, as_vector
 from tubempc.errors import SolverError
 from tubempc.sets._lp import INFEASIBLE, OPTIMAL, solve_lp
+
+if TYPE_CHECKING:  # pragma: no cover
+    from tubempc.systems import LPVSystem
+    from tubempc.tubes.sequence import TubeSequence
 
 __all__ = ["StartCheck", "feasible_start", "start_margin"]
 
@@ -40,7 +45,7 @@ class StartCheck:
         return self.feasible
 
 
-def feasible_start(tubes: Any, system: Any, xhat: Any, horizon: int,
+def feasible_start(tubes: TubeSequence, system: LPVSystem, xhat: ArrayLike, horizon: int,
                    stage: int = 1) -> StartCheck:
     """LP feasibility of the stage-``stage`` problem at ``xhat`` with horizon ``horizon``.
 
@@ -58,14 +63,15 @@ def feasible_start(tubes: Any, system: Any, xhat: Any, horizon: int,
     return _start_lp(tubes, system, xhat, horizon, stage, False)[0]
 
 
-def start_margin(tubes: Any, system: Any, xhat: Any, horizon: int, stage: int = 1) -> float:
+def start_margin(tubes: TubeSequence, system: LPVSystem, xhat: ArrayLike, horizon: int,
+                 stage: int = 1) -> float:
     """Largest t such that the problem stays feasible with every constraint row (normalised)
     tightened by t: >= 0 iff ``xhat`` is a feasible start.  The tube search maximises it (a
     continuous measure of how comfortably a start is feasible, negative when it is not)."""
     return _start_lp(tubes, system, xhat, horizon, stage, True)[1]
 
 
-def _start_lp(tubes: Any, system: Any, xhat: Any, horizon: int, stage: int,
+def _start_lp(tubes: TubeSequence, system: LPVSystem, xhat: ArrayLike, horizon: int, stage: int,
               with_margin: bool) -> tuple[StartCheck, float]:
     nx, nu = system.nx, system.nu
     xh = as_vector(xhat, "xhat", nx)

@@ -12,7 +12,13 @@ import numpy as np
 
 from tubempc.errors import DimensionError, EmptySetError, UnboundedSetError
 from tubempc.sets import Polytope
-from tubempc.tubes.bounds import RCIBound, _as_polytope, maximal_rci_outer, set_volume
+from tubempc.tubes.bounds import (
+    BoundingBox,
+    RCIBound,
+    _as_polytope,
+    maximal_rci_outer,
+    set_volume,
+)
 
 if TYPE_CHECKING:  # tubes/ sits below control/ in the data flow: no runtime import
     from tubempc.control.design import Design
@@ -80,7 +86,7 @@ class DesignQuality:
         return line if self.warning is None else f"{line}; warning: {self.warning}"
 
 
-def _design_box(design: Any) -> Polytope:
+def _design_box(design: Design) -> Polytope:
     """A box containing every state the design's closed loop can visit: the union over stages
     of Xbar_i + Sb_i + St_i (docs/theory.md: x = xbar + e + xt)."""
     n = design.system.nx
@@ -94,7 +100,8 @@ def _design_box(design: Any) -> Polytope:
 
 
 def design_quality(design: Design, *, bound: RCIBound | None = None,
-                   bounding_box: Any = None, **bound_options: Any) -> DesignQuality:
+                   bounding_box: BoundingBox | None = None, **bound_options: Any
+                   ) -> DesignQuality:
     """Compare the design's stage-1 domain of attraction with X and with the upper bound.
 
     Parameters

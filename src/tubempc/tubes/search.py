@@ -39,11 +39,12 @@ the signature of the builtin ``map``, e.g. ``lambda f, xs: client.gather(client.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from tubempc._validation import as_matrix, as_vector
 from tubempc.errors import (
@@ -62,6 +63,8 @@ from tubempc.synthesis import (
 )
 from tubempc.tolerances import CERTIFICATE_MARGIN, SEARCH_IMPROVEMENT_TOL
 from tubempc.tubes.design import (
+    Gains,
+    Template,
     _gain_list,
     _regions_from,
     build_tubes,
@@ -71,6 +74,9 @@ from tubempc.tubes.design import (
 from tubempc.tubes.domain import inner_domain_volume
 from tubempc.tubes.feasibility import start_margin
 from tubempc.tubes.sequence import TubeSequence, certify_sequence
+
+if TYPE_CHECKING:  # pragma: no cover
+    from tubempc.systems import LPVSystem
 
 __all__ = ["search_design", "design_baseline_tubes", "observer_reference_gain",
            "feedback_candidates", "observer_candidates"]
@@ -102,7 +108,7 @@ _NOISE_MIN = 2.0 ** -10
 _DIAGNOSIS_GAINS = 2
 
 
-def observer_reference_gain(system: Any) -> np.ndarray:
+def observer_reference_gain(system: LPVSystem) -> np.ndarray:
     """L_ref: Abar C^+ if C_nominal has full column rank (then Abar - L_ref Cbar = 0), else
     the min-norm robust LMI observer gain at rate 0.9 (eq. 3.4)."""
     Cb = system.C_nominal
@@ -111,7 +117,7 @@ def observer_reference_gain(system: Any) -> np.ndarray:
     return np.array(robust_observer_gain(system, rate=0.9).gain)
 
 
-def feedback_candidates(system: Any, Q: Any, R: Any) -> list[np.ndarray]:
+def feedback_candidates(system: LPVSystem, Q: ArrayLike, R: ArrayLike) -> list[np.ndarray]:
     """-dlqr(Abar, Bbar, Q, R 10^s) for s = 0..4, then the min-norm robust LMI gain."""
     Rm = np.atleast_2d(np.asarray(R, dtype=float))
     out = [-dlqr(system.A_nominal, system.B_nominal, Q, Rm * 10.0 ** s)[0] for s in range(5)]
@@ -126,7 +132,8 @@ def _schedule(N: int, lo: float, hi: float) -> list[float]:
     return [float(b) for b in np.round(np.linspace(lo, hi, N), 4)] if N > 1 else [hi]
 
 
-def observer_candidates(system: Any, N: int) -> list[tuple[str, list[float], np.ndarray]]:
+def observer_candidates(system: LPVSystem, N: int
+                        ) -> list[tuple[str, list[float], np.ndarray]]:
     """(label, betas, L_ref) triples: L_i = betas[i] L_ref (module notes)."""
     out = []
     try:
@@ -334,7 +341,7 @@ def _scale_free(f: _Failure) -> bool:
     return False
 
 
-def _useful_scale(X: Any, shape: Polytope) -> float:
+def _useful_scale(X: Polytope, shape: Polytope) -> float:
     """The smallest scale s at which s * shape covers X in the shape's directions (a larger
     region adds nothing: Xbar_i lies in X); _UNBOUNDED_SCALE where X is unbounded there."""
     An, bn = shape.normalised
@@ -347,7 +354,7 @@ def _profile(N: int, rho: float) -> np.ndarray:
     return np.linspace(1.0, rho, N) if N > 1 else np.ones(1)
 
 
-def _noise_scaled(system: Any, scale: float) -> Any:
+def _noise_scaled(system: LPVSystem, scale: float) -> LPVSystem:
     """The system with W and V scaled by ``scale`` (for the diagnosis)."""
     from tubempc.systems import LPVSystem
 
@@ -355,13 +362,15 @@ def _noise_scaled(system: Any, scale: float) -> Any:
                      W=scale * system.W, V=scale * system.V, nominal=system.nominal_weights)
 
 
-def search_design(system: Any, Q: Any, R: Any, stages: int, initial_error: Polytope, *,
-                  observer_gains: Any = None, feedback_gains: Any = None,
-                  region_sizes: Any = None, regions: Any = None,
+def search_design(system: LPVSystem, Q: ArrayLike, R: ArrayLike, stages: int,
+                  initial_error: Polytope, *, observer_gains: Gains | None = None,
+                  feedback_gains: Gains | None = None, region_sizes: ArrayLike | None = None,
+                  regions: Sequence[Polytope] | None = None,
                   region_shape: Polytope | None = None,
                   initial_control_error: Polytope | None = None, horizon: int | None = None,
-                  template: Any = None, start: Any = None, starts: Any = None,
-                  probes: Any = None, sweeps: int = 1,
+                  template: Template | None = None, start: ArrayLike | None = None,
+                  starts: ArrayLike | None = None, probes: ArrayLike | None = None,
+                  sweeps: int = 1,
                   progress: Callable[[str], None] | None = None,
                   mapper: Callable | None = None, diagnose: bool = True,
                   screen_only: bool = False) -> TubeSequence:
@@ -546,7 +555,8 @@ class _ScreenTask:
         return s.along(o, self.obs[o][1], k, self.profile)
 
 
-def _no_design(search: _Search, system: Any, Q: Any, R: Any, N: int, X0: Polytope,
+def _no_design(search: _Search, system: LPVSystem, Q: ArrayLike, R: ArrayLike, N: int,
+               X0: Polytope,
                options: dict, diagnose: bool) -> InfeasibleDesignError:
     """The error of a failed synthesis: the failure at the smallest regions tried (the one
     that no shrinking of the regions removes), and the largest feasible noise scale."""
@@ -579,7 +589,8 @@ def _no_design(search: _Search, system: Any, Q: Any, R: Any, N: int, X0: Polytop
         feasible_scale=scale)
 
 
-def _feasible_scale(search: _Search, system: Any, Q: Any, R: Any, N: int, X0: Polytope,
+def _feasible_scale(search: _Search, system: LPVSystem, Q: ArrayLike, R: ArrayLike, N: int,
+                    X0: Polytope,
                     options: dict) -> float | None:
     """Largest factor c on W and V (bisection on log c over [_NOISE_MIN, 1]) for which the
     screening finds a certified design (feasibility only: the screening of the
@@ -620,7 +631,7 @@ def _feasible_scale(search: _Search, system: Any, Q: Any, R: Any, N: int, X0: Po
     return float(2.0 ** lo)
 
 
-def design_baseline_tubes(system: Any, Q: Any, R: Any, initial_error: Polytope,
+def design_baseline_tubes(system: LPVSystem, Q: ArrayLike, R: ArrayLike, initial_error: Polytope,
                           **kwargs: Any) -> TubeSequence:
     """The single-stage baseline of Mayne et al. (2006): ``search_design(..., stages=1)``.
 
