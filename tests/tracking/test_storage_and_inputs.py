@@ -143,3 +143,26 @@ def test_reference_signal_forms():
     assert h(0).tolist() == [1.0] and h(5).tolist() == [2.0]
     with pytest.raises(DimensionError, match="reference"):
         as_reference_signal(np.zeros((3, 2)), 1)
+
+
+def test_load_recertifies_a_consistently_rewritten_file(case11_tracking, tmp_path):
+    """Arrays changed *with* fresh checksums (a file written by other tools): Theta_s widened
+    past Xbar_N must fail the re-certification on load (TR-X), not load silently."""
+    import hashlib
+    import io
+
+    from tubempc.control.storage import content_sha256
+
+    path = case11_tracking.save(tmp_path / "t.json")
+    with np.load(tmp_path / "t.npz", allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["theta_set/b"] = arrays["theta_set/b"] + 1.0
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    (tmp_path / "t.npz").write_bytes(buf.getvalue())
+    meta = json.loads(path.read_text())
+    meta["arrays_sha256"] = hashlib.sha256(buf.getvalue()).hexdigest()
+    meta["sha256"] = content_sha256(meta)
+    path.write_text(json.dumps(meta))
+    with pytest.raises(DesignFileError, match="fails its certificate"):
+        TrackingDesign.load(path)
