@@ -162,6 +162,12 @@ def _cmd_design(args: argparse.Namespace) -> int:
     quality = design.info.get("quality")
     if quality is not None:
         print(f"quality: {quality['summary']}")
+    if spec.family == "scheduled":
+        D1 = design.stages[0].domain
+        volume = f", D_1 volume {D1.volume:.4g}" if D1.dim <= 3 else ""
+        print(f"scheduled: {design.n_stages} stages ({design.n_stages - design.horizon - 1} "
+              f"transient, horizon {design.horizon}), regions "
+              f"{[st.law.n_regions for st in design.stages]}{volume}")
     return EXIT_OK
 
 

@@ -60,7 +60,15 @@ def _strict(text: str):
 @pytest.fixture(scope="module")
 def designed(tmp_path_factory):
     out = tmp_path_factory.mktemp("scheduled") / "design"
-    assert main(["design", str(CASE_SPEC), "--out", str(out)]) == EXIT_OK
+    capture = tmp_path_factory.mktemp("stdout") / "design.txt"
+    import contextlib
+
+    with capture.open("w") as fh, contextlib.redirect_stdout(fh):
+        assert main(["design", str(CASE_SPEC), "--out", str(out)]) == EXIT_OK
+    printed = capture.read_text()
+    assert "min certificate margin 2.000e-06" in printed
+    assert "scheduled: 9 stages (8 transient, horizon 0), regions [7, 6, 6, 6, 6, 6, 5, 5, 5]" \
+        ", D_1 volume 2.757" in printed
     return out / "design.json"
 
 

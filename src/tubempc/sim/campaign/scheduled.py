@@ -313,11 +313,14 @@ def scheduled_adversary_choice(k: int, step: Any) -> tuple[np.ndarray, np.ndarra
     Uj, feas = _vertex_inputs(m, i, points)
     Uj = np.where(feas[..., None], Uj, m.safe)
     xhat_next = points + Uj @ m.B.T
-    ctrl = np.max(xhat_next @ nxt.D.A.T - nxt.D.b, axis=-1)                   # (R, J, nV)
-    base = np.einsum("jab,rb->rja", m.A, xt) - LCxt                           # (R, J, n)
-    est_pts = (base[:, :, None, None, :] + Wv[None, None, None, :, :]
-               - LV[None, :, :, None, :])                                     # (R, J, nV, nW, n)
-    est = np.max(est_pts @ nxt.St.A.T - nxt.St.b, axis=-1)                    # (R, J, nV, nW)
+    ctrl = nxt.D.margins(xhat_next.reshape(-1, m.nx)).reshape(R, J, Vv.shape[0])  # (R,J,nV)
+    # row q of St at (j, v, w): a_q'((A_j - L_j C_j) xt) - a_q' L_j v + a_q' w - b_q, each
+    # term projected on the rows once (the inner dimension n is tiny; sums are cheaper)
+    H, h = nxt.St.A, nxt.St.b
+    base = ((np.einsum("jab,rb->rja", m.A, xt) - LCxt).reshape(-1, m.nx) @ H.T
+            - h).reshape(R, J, -1)                                            # (R, J, q)
+    est = np.max(base[:, :, None, None, :] - (LV @ H.T)[None, :, :, None, :]
+                 + (Wv @ H.T)[None, None, None, :, :], axis=-1)               # (R, J, nV, nW)
     value = np.maximum(ctrl[..., None], est).reshape(R, -1)
     best = np.argmax(value, axis=1)
     j, b, a = np.unravel_index(best, (J, Vv.shape[0], Wv.shape[0]))
