@@ -184,6 +184,20 @@ def test_report_draws_the_scheduled_design(designed, tmp_path, capsys):
                          rf"<td>{st.domain.volume:.4g}</td>", page), st.index
 
 
+def test_campaign_of_the_designed_file(designed, tmp_path, capsys):
+    """The last step of the chain: a small campaign of the file `design` wrote."""
+    out = tmp_path / "campaign"
+    capsys.readouterr()
+    assert main(["campaign", "--design", str(designed), "--runs", "60", "--steps", "20",
+                 "--out", str(out), "--threads", "--workers", "1", "--no-plots"]) == EXIT_OK
+    printed = _strict(capsys.readouterr().out.split("\nsummary written")[0])
+    assert printed["runs"] == 60 and printed["violations"] == 0
+    assert printed["worst_margin"] > 0
+    s = _strict((out / "summary.json").read_text())
+    assert s["design"]["design_file"] == str(designed)
+    assert sum(f["runs"] for f in s["by_family"].values()) == 60
+
+
 BAD = [
     ("transient = 8", "transient = -1", "scheduled.transient", "0..1000"),
     ("transient = 8", "transient = 2.5", "scheduled.transient", "2.5"),
