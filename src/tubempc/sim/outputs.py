@@ -246,9 +246,10 @@ def _scheduled_run_figure(result: SimulationResult, title: str) -> Any:
             axu.axhline(bound, color="0.4", lw=0.8, ls="--")
         axu.set_ylabel(f"u{c + 1}")
         axu.set_xlabel("k")
-        if c == 0:
+        if c == result.u.shape[1] - 1:  # legend below the last input axes, off the data
             axu.plot([], [], color="0.4", lw=0.8, ls="--", label="bounds of U")
-            axu.legend(loc="best", fontsize=8, frameon=False)
+            axu.legend(loc="upper left", bbox_to_anchor=(0.0, -0.22), ncol=2, fontsize=8,
+                       frameon=False)
     if result.stop_reason:
         fig.text(0.5, 0.01, f"stopped: {result.stop_reason}", ha="center", fontsize=8,
                  color="tab:red")
