@@ -104,6 +104,7 @@ def test_info_prints_family_stages_domain_and_certificate(designed, capsys):
     vol = float(re.search(r"D_1 \(the feasible starts xhat0\): volume ([0-9.]+)", text)[1])
     assert vol == pytest.approx(d.stages[0].domain.volume, rel=1e-3)
     assert "ratio to X n/a (X is unbounded)" in text   # the CSTR's X is a half-plane pair
+    assert "observer gains: given" in text
     assert "(margin > 0: holds, < 0: violated)" in text
     for name in CONDITIONS:
         assert re.search(rf"^  {re.escape(name)}\s+min margin \d\.\d+e-0\d$", text, re.M), name
@@ -327,6 +328,10 @@ def test_without_gains_the_family_synthesises_them(tmp_path, capsys):
     assert d.info["transient"] == d.n_stages - d.horizon - 1
     assert d.min_margin >= CERTIFICATE_MARGIN
     capsys.readouterr()
+    assert main(["info", str(path)]) == EXIT_OK
+    assert re.search(rf"^synthesis: observer {d.info['observer']} .*, transient "
+                     rf"{d.info['transient']}, \d+ candidates, start feasible True$",
+                     capsys.readouterr().out, re.M)
     assert main(["simulate", str(path), "--x0=3.2,-2.1", "--xhat0=3.18,-2.08", "--steps",
                  "20", "--scenario", "adversarial", "--out", str(tmp_path / "s")]) == EXIT_OK
 

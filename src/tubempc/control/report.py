@@ -138,6 +138,14 @@ def _format_scheduled(info: dict[str, Any]) -> str:
                  f"{ratio_x}; ratio to the tightened state region (X ∩ state_bounds) ⊖ St "
                  f"{num(doa['ratio_to_tightened'])}")
     lines.append("terminal set D_N:" + _set_line("", info["terminal_set"])[20:])
+    found = info.get("info", {})
+    if found.get("observer") == "given":
+        lines.append("observer gains: given")
+    elif "observer" in found:  # chosen by the family's synthesis (tubempc.scheduled.search)
+        lines.append(f"synthesis: observer {found['observer']!s} (gain scale "
+                     f"{found.get('gain_scale')}), transient {found.get('transient')}, "
+                     f"{found.get('candidates')} candidates, start feasible "
+                     f"{found.get('start_feasible')}")
     lines += _certificate_lines(info["certificate"])
     return "\n".join(lines)
 
