@@ -102,7 +102,8 @@ def test_a_system_not_in_the_repo_certifies(oscillator):
     _certified(d)
     assert d.stages[0].domain.volume > d.estimation_tube.volume
     # one progress line per candidate, then the result
-    assert sum("candidate" in line for line in lines) == d.info["candidates"]
+    assert sum(line.startswith("scheduled synthesis: candidate ") for line in lines) \
+        == d.info["candidates"]
     assert lines[-1].startswith("scheduled synthesis: certified")
 
 

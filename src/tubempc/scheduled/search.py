@@ -23,7 +23,16 @@ Candidates (per-vertex gains L_j only where C is the same at every vertex):
 
 Each candidate is also tried with its gains halved, ``beta L``, beta = 1, 1/2, 1/4, ...: a small
 gain feeds less of the innovation L_j (C St ⊕ V) into the sets (condition S1) at the price of a
-larger St; the halving stops when the merit falls or after ``_HALVINGS`` steps.
+larger St; the halving stops when the merit grows by less than ``_TRANSIENT_GAIN``, after a
+gain whose error dynamics do not contract (E2), or after ``_HALVINGS`` steps.
+
+The stationary tube St of a candidate is the multi-vertex RPI set of
+:func:`tubempc.scheduled.estimation.stationary_tube`. Where no transient length hands over to
+it (St smaller than X0_err), it is scaled to contain X0_err (c St is RPI for c >= 1 since 0
+lies in the disturbance set); where it cannot be certified with the absolute
+CERTIFICATE_MARGIN (tiny noise), it is computed for W ⊕ X0_err (RPI for W too, with larger
+margins). Both are sound for the same reason as everything here: the certificate re-checks
+E0-E2 on the final tubes.
 
 For fixed gains the transient length M is chosen among ``_TRANSIENTS`` (those whose hand-over
 to St holds, E0 / E1): the smallest M after which the next one grows D_1 by less than
