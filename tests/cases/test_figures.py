@@ -221,3 +221,30 @@ def test_reproduce_command_writes_the_chosen_format(tmp_path, monkeypatch):
     assert not (out / "fig-x.png").exists()
     with pytest.raises(SystemExit):
         cli.main(["reproduce", "case-1.2", "--out", str(tmp_path / "o2"), "--format", "eps"])
+
+
+def test_time_series_legends_are_off_the_panels(tmp_path, monkeypatch):
+    drawn = []
+
+    def keep(fig, path):
+        drawn.append(fig)
+        return path
+
+    monkeypatch.setattr(figures, "_save", keep)
+    t = np.linspace(0.0, 10.0, 60)
+    runs = [(f"run {s}", np.column_stack([np.sin(t) + 0.1 * s, np.cos(t)])) for s in range(4)]
+    figures.time_series_figure(t, runs, tmp_path / "ts.png", title="ts", time_label="t",
+                               panels=[{"ylabel": "T (K)", "setpoint": 0.0,
+                                        "limits": (-1.0, 1.0)},
+                                       {"ylabel": "u", "hlines": [(0.9, "certified")]}])
+    (fig,) = drawn
+    try:
+        fig.canvas.draw()
+        renderer = fig.canvas.get_renderer()
+        boxes = [ax.get_window_extent(renderer) for ax in fig.axes]
+        for ax in fig.axes:
+            legend = ax.get_legend().get_window_extent(renderer)
+            assert not any(legend.overlaps(b) for b in boxes), (legend, boxes)
+            assert legend.x1 <= fig.bbox.x1 + 0.5
+    finally:
+        plt.close(fig)

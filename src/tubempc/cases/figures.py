@@ -383,7 +383,8 @@ def domain_figure(domains: Sequence[tuple[str, Sequence[Polytope], str, float]],
 def time_series_figure(t: NDArray[np.float64], runs: Sequence[tuple[str, NDArray[np.float64]]],
                        path: Path, *, title: str, panels: Sequence[Mapping[str, Any]],
                        time_label: str) -> Path:
-    """Stacked time series, one panel per signal, one line per run (Figs. 4.10-4.13).
+    """Stacked time series, one panel per signal, one line per run (Figs. 4.10-4.13); each
+    panel's legend right of it.
 
     ``runs``: (label, values (T, n_panels)). Each panel mapping has ``ylabel`` and optionally
     ``setpoint`` (dashed line), ``band`` ((lo, hi): a guaranteed band, shaded green),
@@ -391,7 +392,7 @@ def time_series_figure(t: NDArray[np.float64], runs: Sequence[tuple[str, NDArray
     report's figures), ``hlines`` ((value, text) pairs: dotted red lines, e.g. the certified
     region) and ``label`` (the panel's letter and name).
     """
-    fig, axes = plt.subplots(len(panels), 1, figsize=(6.4, 2.5 * len(panels)), sharex=True)
+    fig, axes = plt.subplots(len(panels), 1, figsize=(8.0, 2.5 * len(panels)), sharex=True)
     axes = np.atleast_1d(axes)
     colours = plt.get_cmap("viridis")(np.linspace(0.0, 0.9, max(len(runs), 1)))
     for p, (ax, panel) in enumerate(zip(axes, panels, strict=True)):
@@ -430,14 +431,14 @@ def time_series_figure(t: NDArray[np.float64], runs: Sequence[tuple[str, NDArray
             ax.set_title(panel["label"], fontsize=9, loc="left")
         ax.grid(True, linewidth=0.3)
         if p == 0:
-            ax.legend(loc="best", fontsize=7, ncol=2)
+            _legend_outside(ax, ax.get_legend_handles_labels()[0], fontsize=7)
         else:
             keep = {"set point", "infeasible region", panel.get("band_label", "guaranteed band")}
             keep |= {text for _, text in hlines}
             handles = [h for h, lab in zip(*ax.get_legend_handles_labels(), strict=True)
                        if lab in keep]
             if handles:
-                ax.legend(handles=handles, loc="best", fontsize=7)
+                _legend_outside(ax, handles, fontsize=7)
     axes[-1].set_xlabel(time_label)
     axes[-1].set_xlim(t[0], t[-1])
     fig.suptitle(title, fontsize=10)
