@@ -53,8 +53,7 @@ def test_feedforward_removes_the_temperature_offset(model):
 
 def test_residual_bound_holds_on_fresh_samples(model):
     xb, ub = np.array([2.0, 6.0]), 12.2
-    bound = feedforward_residual_bound(model, -xb, xb, [-ub], [ub], grid_points=5,
-                                       n_random=500)
+    bound = feedforward_residual_bound(model, -xb, xb, [-ub], [ub])
     rng = np.random.default_rng(7)
     k = 1500
     x = rng.uniform(-xb, xb, (k, 2))
@@ -75,5 +74,5 @@ def test_residual_rejects_bad_arguments(model):
         feedforward_residual(model, [[1.0, 1.0]], [[0.0, 0.0, 0.0]], [0.0])
     with pytest.raises(DimensionError, match="theta"):
         bed_feedforward_input(model, [[1.0, np.nan]])
-    with pytest.raises(DimensionError, match="grid_points"):
-        feedforward_residual_bound(model, [-1, -1], [1, 1], [-1], [1], grid_points=1)
+    with pytest.raises(DimensionError, match="lower <= upper"):
+        feedforward_residual_bound(model, [1, -1], [-1, 1], [-1], [1])

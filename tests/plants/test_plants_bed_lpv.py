@@ -16,8 +16,10 @@ from tubempc.plants.fluidized_bed_lpv import (
 )
 from tubempc.plants.lpv import bed_lpv_system, box_sum, cstr_lpv_system
 
-X_LB, X_UB = np.array([-2.0, -3.0]), np.array([2.0, 3.0])
-U_LB, U_UB = np.array([-10.0]), np.array([10.0])
+# A small region: the linearisation error's proof is the costliest of the bed's bounds
+# (fluidized_bed_lpv.linearisation_error_bound, notes on rel_tol).
+X_LB, X_UB = np.array([-0.5, -1.0]), np.array([0.5, 1.0])
+U_LB, U_UB = np.array([-3.0]), np.array([3.0])
 
 
 @pytest.fixture(scope="module")
@@ -27,7 +29,7 @@ def model():
 
 @pytest.fixture(scope="module")
 def lin_bound(model):
-    return linearisation_error_bound(model, X_LB, X_UB, U_LB, U_UB, grid_points=6, n_random=500)
+    return linearisation_error_bound(model, X_LB, X_UB, U_LB, U_UB)
 
 
 def test_design_model_shapes_and_exact_jacobian_weights(model):
@@ -62,8 +64,10 @@ def test_linearisation_bound_contains_fresh_random_samples(model, lin_bound):
     pts[corner, :3] = np.where(rng.random((corner.sum(), 3)) < 0.5, lo[:3], hi[:3])
     r = linearisation_error(model, pts[:, 3:], pts[:, :2], pts[:, 2])
     assert np.all(r <= lin_bound.ub) and np.all(r >= lin_bound.lb)
-    assert np.all(lin_bound.margin > 0)
-    assert np.all(lin_bound.sampled_ub >= r.max(axis=0) - 0.5 * lin_bound.margin)
+    assert np.all(lin_bound.margin >= 0)
+    # the values the proof attained are values of r: no fresh sample lies far beyond them
+    assert np.all(lin_bound.sampled_ub >= r.max(axis=0) - 1e-3)
+    assert np.all(lin_bound.sampled_lb <= r.min(axis=0) + 1e-3)
 
 
 def test_linearisation_error_is_second_order_in_the_region(model):
@@ -78,7 +82,7 @@ def test_linearisation_error_is_second_order_in_the_region(model):
 
 
 def test_offset_bound_and_equilibrium_map(model):
-    off = equilibrium_offset_bound(model, grid_points=11)
+    off = equilibrium_offset_bound(model)
     rng = np.random.default_rng(5)
     th = rng.uniform(0.8, 1.2, (300, 2))
     d = np.array([FluidizedBedPlant(P, fk, fh).step(model.x_s, model.u_s, 0.0, model.dt_s)
@@ -94,7 +98,7 @@ def test_offset_bound_and_equilibrium_map(model):
 
 
 def test_lpv_wrappers(model, lin_bound):
-    off = equilibrium_offset_bound(model, grid_points=5)
+    off = equilibrium_offset_bound(model)
     sys = bed_lpv_system(model, (off.lb, off.ub), (lin_bound.lb, lin_bound.ub))
     assert sys.n_vertices == 4 and sys.nx == 2 and sys.nu == 1 and sys.ny == 1
     w_lb, w_ub = box_sum((-model.w_inlet, model.w_inlet), (off.lb, off.ub),

@@ -17,9 +17,9 @@ the one-step residual
     rho(x, u, theta) = Phi_theta(x_s + x, u_s + u_ff(theta) + u) - x_s - A(lam) x - B(lam) u
 
 (with ``lam`` the weights of theta), bounded here over a box of (x, u) and the whole parameter
-box by the same sampled method as
-:func:`~tubempc.plants.fluidized_bed_lpv.linearisation_error_bound` (full 5-D grid plus random
-points, widened by ``LIPSCHITZ_SAFETY`` times the finite-difference Lipschitz margin).  Because
+box by a proof: interval arithmetic on the RK4 map, mean-value enclosures refined by branch and
+bound (:mod:`tubempc.plants.bed_enclosure`; since issue 14, in place of a sampled bound with a
+safety factor on a finite-difference Lipschitz margin).  Because
 theta may change at every sample (the bound holds for each step separately), the guarantee
 covers time-varying parameters too.
 """
@@ -40,9 +40,7 @@ from tubempc.plants.fluidized_bed import (
 from tubempc.plants.fluidized_bed_lpv import (
     BedDesignModel,
     BedErrorBound,
-    _frozen,
-    _grid_margin,
-    error_sample_points,
+    proven_error_bound,
     sample_rows,
 )
 
@@ -103,23 +101,15 @@ def feedforward_residual(model: BedDesignModel, theta: Any, x: Any, u: Any,
 
 
 def feedforward_residual_bound(model: BedDesignModel, x_lb: Any, x_ub: Any, u_lb: Any,
-                               u_ub: Any, *, grid_points: int = 7, n_random: int = 2000,
-                               rng: np.random.Generator | int | None = 0,
+                               u_ub: Any, *, rel_tol: float = 0.03,
                                params: FluidizedBedParameters = DEFAULT_FLUIDIZED_BED
                                ) -> BedErrorBound:
-    """Box containing ``rho`` over a box of (x, u) and the whole parameter box (sampled).
+    """Proven box containing ``rho`` over a box of (x, u) and the whole parameter box.
 
-    The same construction as ``linearisation_error_bound``: extrema over the full 5-D grid of
-    ``grid_points`` nodes per axis and ``n_random`` uniform samples, widened by the Lipschitz
-    margin. ``u`` is the tube controller's input deviation; include the inlet disturbance in
-    its range.
+    ``u`` is the tube controller's input deviation; include the inlet disturbance in its range.
+    ``rel_tol``: the proof's bounds lie within this fraction of each component's range of
+    attained values (measured on the case-3 box: 2.4 % above the largest attained value in T,
+    see tests/plants/test_plants_bed_enclosure.py).
     """
-    lo, hi, g, nodes, rand = error_sample_points(model, x_lb, x_ub, u_lb, u_ub, grid_points,
-                                                 n_random, rng)
-    pts = np.concatenate([nodes, rand])
-    r = feedforward_residual(model, pts[:, 3:], pts[:, :2], pts[:, 2], params)
-    margin = _grid_margin(r[:nodes.shape[0]], (g,) * 5)
-    s_lb, s_ub = r.min(axis=0), r.max(axis=0)
-    arrays = _frozen(lb=s_lb - margin, ub=s_ub + margin, sampled_lb=s_lb, sampled_ub=s_ub,
-                     margin=margin)
-    return BedErrorBound(**arrays, n_evaluations=pts.shape[0])
+    return proven_error_bound(model, "feedforward", x_lb, x_ub, u_lb, u_ub, rel_tol,
+                              params=params)

@@ -25,15 +25,12 @@ What the tubes must absorb besides the report's W (all returned as boxes, separa
   (A_j x + B_j u)`` over the caller's region of operation (box of x and u) and the parameter
   box: the nonlinearity and the fact that ``expm`` is not affine in theta.
 
-The linearisation bound is sampled, not proven: the extrema over a full grid of the
-5-dimensional box (states, input, two parameters; the maxima of a smooth, nearly quadratic
-function sit on the boundary, which the grid includes) and over random samples, widened by a
-Lipschitz margin.  Along each axis k every point lies within half a grid step of a node, so
-``|r(p) - r(node)| <= sum_k L_k h_k / 2``; ``L_k h_k`` is estimated by the largest difference of r
-between neighbouring nodes along axis k, and multiplied by :data:`LIPSCHITZ_SAFETY` = 2 because a
-secant underestimates the largest slope in a cell (for a quadratic, by up to the secant itself
-when the cell contains the vertex of the parabola).  Tests check the result against fresh random
-samples.
+Every bound is proven, not sampled (since issue 14): interval arithmetic with outward rounding
+on the twin's RK4 map over the 5-dimensional box (states, input, two parameters), mean-value
+enclosures refined by branch and bound until they are within a relative tolerance of the
+largest value attained at an evaluated point (:mod:`tubempc.plants.bed_enclosure`,
+:mod:`tubempc.plants.intervals`).  ``BedErrorBound`` reports both, so the caller sees how tight
+each proof is; tests check the bounds against 10^4 random points and every corner of the box.
 """
 
 from __future__ import annotations
@@ -55,15 +52,12 @@ from tubempc.plants.fluidized_bed import (
 from tubempc.systems.discretize import c2d_zoh
 from tubempc.systems.parameters import ParameterBox
 
-__all__ = ["BED_DT_S", "LIPSCHITZ_SAFETY", "BedDesignModel", "BedErrorBound",
+__all__ = ["BED_DT_S", "BedDesignModel", "BedErrorBound",
            "bed_parameter_box", "bed_design_model", "equilibrium_map", "equilibrium_offset_bound",
            "linearisation_error", "linearisation_error_bound"]
 
 #: Sampling time of the fluidized-bed design model, s (justified in the module notes).
 BED_DT_S: float = 60.0
-
-#: Safety factor on the finite-difference Lipschitz margin of the sampled bounds (module notes).
-LIPSCHITZ_SAFETY: float = 2.0
 
 #: Report, Table 3.1: inlet air temperature disturbance and bed temperature noise, K.
 INLET_DISTURBANCE_K: float = 0.2
@@ -194,25 +188,6 @@ def _one_step(params: FluidizedBedParameters, model: BedDesignModel, theta: np.n
                       model.dt_s) - model.x_s
 
 
-def error_sample_points(model: BedDesignModel, x_lb: Any, x_ub: Any, u_lb: Any, u_ub: Any,
-                        grid_points: Any, n_random: int, rng: Any
-                        ) -> tuple[np.ndarray, np.ndarray, int, np.ndarray, np.ndarray]:
-    """The points (x, u, theta) an error bound is sampled at: the full 5-D grid of
-    ``grid_points`` nodes per axis over the region and the parameter box, and ``n_random``
-    uniform points; returns (lo, hi, nodes per axis, grid nodes, random points)."""
-    zl, zu = _check_region(model, x_lb, x_ub, u_lb, u_ub)
-    if int(grid_points) != grid_points or grid_points < 2:
-        raise DimensionError(f"grid_points must be an integer >= 2; got {grid_points!r}")
-    g = int(grid_points)
-    lo = np.concatenate([zl, model.box.lower])
-    hi = np.concatenate([zu, model.box.upper])
-    axes = [np.linspace(lo[k], hi[k], g) for k in range(5)]
-    nodes = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 5)
-    gen = np.random.default_rng(rng)
-    rand = lo + (hi - lo) * gen.random((int(n_random), 5))
-    return lo, hi, g, nodes, rand
-
-
 def sample_rows(model: BedDesignModel, theta: Any, x: Any, u: Any
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Checked sample rows (theta (k, 2), x (k, 2), u (k,)) and the design model's A(lam),
@@ -252,10 +227,12 @@ def linearisation_error(model: BedDesignModel, theta: Any, x: Any, u: Any,
 
 @dataclass(frozen=True)
 class BedErrorBound:
-    """A sampled outer box ``lb <= r <= ub`` ((2,) read-only arrays) and how it was obtained.
+    """A proven outer box ``lb <= r <= ub`` ((2,) read-only arrays) and how tight it is.
 
-    ``sampled_lb/ub`` are the extrema seen (grid and random); ``margin`` the Lipschitz margin
-    (already included in lb/ub); ``n_evaluations`` the number of nonlinear one-step solves.
+    ``sampled_lb/ub`` are the extreme values attained at points where the error was evaluated
+    (box corners and centres of the branch and bound): the true extrema lie between them and
+    ``lb``/``ub``.  ``margin`` is that gap, the larger of both sides per component (what the
+    proof costs against the values seen); ``n_evaluations`` the number of interval boxes.
     """
 
     lb: np.ndarray
@@ -266,15 +243,19 @@ class BedErrorBound:
     n_evaluations: int
 
 
-def _grid_margin(values: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
-    """``LIPSCHITZ_SAFETY * sum_k max |difference along axis k| / 2`` for gridded values."""
-    grid = values.reshape(*shape, values.shape[-1])
-    total = np.zeros(values.shape[-1])
-    for axis, size in enumerate(shape):
-        if size > 1:
-            diff = np.abs(np.diff(grid, axis=axis))
-            total += diff.reshape(-1, values.shape[-1]).max(axis=0) / 2.0
-    return LIPSCHITZ_SAFETY * total
+def proven_error_bound(model: BedDesignModel, kind: str, x_lb: Any, x_ub: Any, u_lb: Any,
+                       u_ub: Any, rel_tol: float, abs_tol: float = 1e-6,
+                       params: FluidizedBedParameters = DEFAULT_FLUIDIZED_BED) -> BedErrorBound:
+    """The proven bound of error ``kind`` (:data:`tubempc.plants.bed_enclosure.RESIDUAL_KINDS`)
+    as a BedErrorBound; cached per model, region and tolerance (the proof takes ~10-60 s)."""
+    from tubempc.plants.bed_enclosure import cached_bed_bound  # it builds on this module
+
+    _check_region(model, x_lb, x_ub, u_lb, u_ub)
+    pb = cached_bed_bound(model, kind, x_lb, x_ub, u_lb, u_ub, rel_tol, abs_tol, params)
+    margin = np.maximum(pb.ub - pb.inner_ub, pb.inner_lb - pb.lb)
+    arrays = _frozen(lb=pb.lb.copy(), ub=pb.ub.copy(), sampled_lb=pb.inner_lb.copy(),
+                     sampled_ub=pb.inner_ub.copy(), margin=margin)
+    return BedErrorBound(**arrays, n_evaluations=pb.n_boxes)
 
 
 def _check_region(model: BedDesignModel, x_lb: Any, x_ub: Any, u_lb: Any, u_ub: Any
@@ -290,11 +271,10 @@ def _check_region(model: BedDesignModel, x_lb: Any, x_ub: Any, u_lb: Any, u_ub: 
 
 
 def linearisation_error_bound(model: BedDesignModel, x_lb: Any, x_ub: Any, u_lb: Any,
-                              u_ub: Any, *, grid_points: int = 7, n_random: int = 2000,
-                              rng: np.random.Generator | int | None = 0,
+                              u_ub: Any, *, rel_tol: float = 0.25, abs_tol: float = 0.02,
                               params: FluidizedBedParameters = DEFAULT_FLUIDIZED_BED
                               ) -> BedErrorBound:
-    """Box containing the linearisation and sampling error ``r`` over a region of operation.
+    """Proven box containing the linearisation and sampling error ``r`` over a region.
 
     Parameters
     ----------
@@ -303,41 +283,29 @@ def linearisation_error_bound(model: BedDesignModel, x_lb: Any, x_ub: Any, u_lb:
         Box of deviation states (mol/m3, K).
     u_lb, u_ub : (1,) array_like
         Box of deviation inputs (K); include the inlet disturbance (+-0.2 K) in it.
-    grid_points : int
-        Nodes per dimension of the full 5-D grid (>= 2; 7 gives 16807 nodes).
-    n_random : int
-        Extra uniform random samples.
+    rel_tol : float
+        The proof stops when its bounds are within this fraction of each component's range of
+        attained values, or within ``abs_tol`` (mol/m3, K) if that is larger.  The defaults
+        (0.25, 0.02) are much looser than the feedforward residual's, and the bound is loose:
+        ``r`` is a difference of two RK4 maps, Phi(x, u) - Phi(0, 0), whose large
+        theta-derivatives are enclosed separately and do not cancel (the dependency problem of
+        interval arithmetic), so the enclosure has a floor that does not shrink with the
+        region: measured on |x| <= (0.5, 1), |u| <= 3, a 0.005 K tolerance took 40,654 boxes
+        (184 s) for [-0.0058, 0.0145] K against attained [-0.0008, 0.0095] K.  No design uses
+        this bound (case 3 uses the feedforward residual, which is a single map).
 
     Returns
     -------
     BedErrorBound
     """
-    lo, hi, g, nodes, rand = error_sample_points(model, x_lb, x_ub, u_lb, u_ub, grid_points,
-                                                 n_random, rng)
-    pts = np.concatenate([nodes, rand])
-    r = linearisation_error(model, pts[:, 3:], pts[:, :2], pts[:, 2], params)
-    margin = _grid_margin(r[:nodes.shape[0]], (g,) * 5)
-    s_lb, s_ub = r.min(axis=0), r.max(axis=0)
-    arrays = _frozen(lb=s_lb - margin, ub=s_ub + margin, sampled_lb=s_lb, sampled_ub=s_ub,
-                     margin=margin)
-    return BedErrorBound(**arrays, n_evaluations=2 * pts.shape[0])
+    return proven_error_bound(model, "linearisation", x_lb, x_ub, u_lb, u_ub, rel_tol, abs_tol,
+                              params)
 
 
-def equilibrium_offset_bound(model: BedDesignModel, *, grid_points: int = 21,
+def equilibrium_offset_bound(model: BedDesignModel, *, rel_tol: float = 0.02,
                              params: FluidizedBedParameters = DEFAULT_FLUIDIZED_BED
                              ) -> BedErrorBound:
-    """Box containing the one-step drift ``d(theta)`` at ``x = 0, u = 0`` over the box.
-
-    ``d`` is smooth in the two factors; grid extrema plus the same Lipschitz margin.
-    """
-    if int(grid_points) != grid_points or grid_points < 2:
-        raise DimensionError(f"grid_points must be an integer >= 2; got {grid_points!r}")
-    g = int(grid_points)
-    axes = [np.linspace(model.box.lower[k], model.box.upper[k], g) for k in range(2)]
-    th = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 2)
-    d = _one_step(params, model, th, np.zeros((th.shape[0], 2)), np.zeros(th.shape[0]))
-    margin = _grid_margin(d, (g, g))
-    s_lb, s_ub = d.min(axis=0), d.max(axis=0)
-    arrays = _frozen(lb=s_lb - margin, ub=s_ub + margin, sampled_lb=s_lb, sampled_ub=s_ub,
-                     margin=margin)
-    return BedErrorBound(**arrays, n_evaluations=th.shape[0])
+    """Proven box containing the one-step drift ``d(theta)`` at ``x = 0, u = 0`` over the box."""
+    zero2, zero1 = np.zeros(2), np.zeros(1)
+    return proven_error_bound(model, "offset", zero2, zero2, zero1, zero1, rel_tol,
+                              params=params)
