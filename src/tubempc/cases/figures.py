@@ -64,6 +64,8 @@ _CONSTRAINT_REACH = 0.25
 #: Edge width (points) of a region drawn in its own colour: wide enough to cover the
 #: anti-aliased seam between neighbours (about 1.4 px at _DPI), thin next to any region.
 _SEAMLESS_EDGE = 0.8
+#: Extent given to a window axis along which every point is the same (drawing only).
+_MIN_EXTENT = 1e-9
 
 
 @contextmanager
@@ -111,16 +113,15 @@ def _legend_outside(ax: Axes, handles: Sequence[Artist], *, below: bool = False,
                   borderaxespad=0.0, fontsize=fontsize, frameon=False)
 
 
-def _points(P: Polytope, shift: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
-    V = np.asarray(P.vertices, dtype=float)
-    return V if shift is None else V + shift
+def _points(P: Polytope) -> NDArray[np.float64]:
+    return np.asarray(P.vertices, dtype=float)
 
 
 def _window_of(points: Sequence[NDArray[np.float64]], margin: float = _WINDOW_MARGIN) -> Window:
     """The bounding box of ``points`` (2-D rows), widened by ``margin`` of its extent."""
     P = np.vstack([p for p in points if p.size])
     lo, hi = P.min(axis=0), P.max(axis=0)
-    pad = margin * np.maximum(hi - lo, 1e-9)
+    pad = margin * np.maximum(hi - lo, _MIN_EXTENT)
     return ((float(lo[0] - pad[0]), float(hi[0] + pad[0])),
             (float(lo[1] - pad[1]), float(hi[1] + pad[1])))
 
