@@ -137,6 +137,62 @@ def test_reproduce_writes_the_figure_design_and_summary(tmp_path):
     assert uniform["start_feasible"] and uniform["alpha"][0] <= 1.02
     png = tmp_path / "fig-4-7-scheduled.png"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+    # The scheduled family in the exact-ZOH reading: at least the issue's [2.3, 3.7], and the
+    # reading's limits by computation ([1, 5]: no robust control invariant set at all).
+    zoh = ranges[("zoh", "scheduled")]
+    assert zoh["alpha"][0] <= 2.3 and zoh["alpha"][1] >= 3.7 and zoh["start_feasible"]
+    assert zoh["min_margin"] >= CERTIFICATE_MARGIN and zoh["start_margin"] > 0
+    limits = {tuple(item["alpha"]): item for item in summary["scheduled_zoh"]["limits"]}
+    assert limits[(1.0, 5.0)]["maximal_rci_empty"] is True
+    lo_in, lo_out = case_1_2.ZOH_RCI_PROBES[2], case_1_2.ZOH_RCI_PROBES[1]
+    assert limits[(lo_in, 6.0 - lo_in)]["start_in_maximal_rci"] is True
+    assert limits[(lo_out, 6.0 - lo_out)]["start_in_maximal_rci"] is False
+    assert lo_in <= zoh["alpha"][0]  # no design beats the bound
+    assert summary["scheduled_zoh"]["closed_loop"]["all_hold"] is True
+    png = tmp_path / "fig-4-7-scheduled-zoh.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+
+
+def test_scheduled_zoh_W_covers_the_exact_plant_against_the_design_model():
+    """Sampled (theta, x, u) in the box, X and U: the exact ZOH step minus the design model's
+    (sum_j lam_j Ad_j x + Bbar u) lies in W minus the report's noise (a test that fails if the
+    common-B term or the interpolation bound were left out)."""
+    p = designs.CASE_1_2_SCHEDULED_ZOH
+    (lo, hi), _ = p["alpha_beta"]
+    system = designs.case_1_2_scheduled_zoh_system(lo, hi)
+    box = plant_box((lo, hi), (lo, hi))
+    rng = np.random.default_rng(5)
+    A = np.asarray(system.A)
+    B = np.asarray(system.B[0])
+    e = p["noise"]
+    W_lb, W_ub = system.W.bounding_box()
+    xl, xu = np.asarray(p["x_lb"]), np.asarray(p["x_ub"])
+    worst = np.zeros(2)
+    for _ in range(3000):
+        theta = rng.uniform(lo, hi, 2)
+        lam = np.asarray(box.weights(theta))
+        x = np.where(rng.random(2) < 0.5, xl, xu) if rng.random() < 0.5 else \
+            rng.uniform(xl, xu)
+        u = rng.choice([-0.5, 0.5], 1) if rng.random() < 0.5 else rng.uniform(-0.5, 0.5, 1)
+        Ad, Bd = cstr_zoh(*theta)
+        d = Ad @ x + Bd @ u - (np.tensordot(lam, A, axes=1) @ x + B @ u)
+        assert np.all(d >= W_lb + e - 1e-12) and np.all(d <= W_ub - e + 1e-12), (theta, x, u)
+        worst = np.maximum(worst, np.abs(d))
+    print("sampled worst", worst, "bound", W_ub - e)
+    assert np.all(worst > 0.3 * (W_ub - e))  # the proven bound is within about 3x of samples
+    # Without the common-B term the sampled error leaves the remaining bound.
+    Bs = np.array([np.asarray(b) for b in cstr_lpv_system(box=box, design="zoh").B])
+    assert not np.allclose(Bs, Bs[0])
+
+
+def test_scheduled_zoh_bisection_brackets_the_recorded_box():
+    """The recorded ZOH box is certified with the start feasible; 0.01 wider is not."""
+    lo = designs.CASE_1_2_SCHEDULED_ZOH["alpha_beta"][0][0]
+    r = case_1_2.scheduled_certified_range(lo, lo - 0.01, tol=0.02, design_model="zoh")
+    assert r["alpha"][0] == pytest.approx(lo) and r["start_feasible"]
+    assert r["steps"][1] == (lo - 0.01, False)
+    with pytest.raises(DimensionError, match="design_model"):
+        case_1_2.scheduled_certified_range(design_model="rk4")
 
 
 def test_scheduled_bisection_brackets_the_recorded_box():

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -39,7 +39,8 @@ from tubempc.sim import CallablePlant, LPVPlant, simulate
 from tubempc.systems import ParameterBox
 
 __all__ = ["STEPS", "SEED", "INITIAL_ERROR", "Case12", "CSTRScenario", "build", "cstr_plant",
-           "run", "report_setting_failures", "reproduce", "scheduled_certified_range"]
+           "run", "report_setting_failures", "reproduce", "scheduled_certified_range",
+           "widest_certified_box", "zoh_limits", "ZOH_RCI_PROBES"]
 
 #: Closed-loop length (0.15 min samples): 30 samples = 4.5 min, long enough for the nominal
 #: state to reach the terminal set from (-0.3, -1).
@@ -141,53 +142,113 @@ def report_setting_failures() -> list[dict[str, Any]]:
     return out
 
 
-def _scheduled_ok(lower: float, scales: Any, transient: int | None = None
-                  ) -> tuple[bool, float | None, float | None]:
-    """(certified with the start feasible, min margin, start margin) on [lower, 6 - lower]."""
+def _box_ok(build: Callable[[float], Any], lower: float
+            ) -> tuple[bool, float | None, float | None]:
+    """(certified with the start feasible, min margin, start margin) of ``build(lower)``."""
     try:
-        d = designs.case_1_2_scheduled_design(lower, 6.0 - lower, scales, transient)
+        d = build(lower)
     except InfeasibleDesignError:
         return False, None, None
     start = d.start_margin(designs.CASE_1_2_SCHEDULED["start"])
     return start >= 0.0, d.min_margin, start
 
 
-def scheduled_certified_range(lo_ok: float = 1.2, lo_bad: float = 1.0, *, tol: float = 0.01,
-                              scales: Any = None, transient: int | None = None,
-                              verbose: bool = False) -> dict[str, Any]:
-    """The widest box alpha, beta in [lo, 6 - lo] (about the report's 3, 3) that the
-    scheduled family certifies with the report's W, V, U, start and initial error, found by
-    bisection on lo between ``lo_ok`` (certified) and ``lo_bad`` (not) to ``tol``, with the
-    observer gains and transient stages of designs.CASE_1_2_SCHEDULED (``scales``,
-    ``transient`` to replace them).
+def widest_certified_box(build: Callable[[float], Any], lo_ok: float, lo_bad: float, *,
+                         tol: float = 0.01, design_model: str = "euler",
+                         method: str = "scheduled", verbose: bool = False) -> dict[str, Any]:
+    """The widest box alpha, beta in [lo, 6 - lo] (about the report's 3, 3) for which
+    ``build(lo)`` returns a certified design with the report's start feasible, by bisection on
+    lo between ``lo_ok`` (certified) and ``lo_bad`` (not) to ``tol``.
 
     Returns ``{design_model, method, alpha, beta, start_feasible, min_margin, start_margin,
     steps}``; ``steps`` lists every (lo, certified) tried.
+
+    Raises
+    ------
+    InfeasibleDesignError
+        When ``lo_ok`` itself is not certified with the start feasible.
     """
-    ok, margin, start = _scheduled_ok(lo_ok, scales, transient)
+    ok, margin, start = _box_ok(build, lo_ok)
     if not ok:
-        raise InfeasibleDesignError(f"the scheduled design is not certified on [{lo_ok}, "
-                                    f"{6.0 - lo_ok}]", condition="range")
-    good, m, st = _scheduled_ok(lo_bad, scales, transient)
+        raise InfeasibleDesignError(f"the {method} design ({design_model}) is not certified "
+                                    f"with the start feasible on [{lo_ok}, {6.0 - lo_ok}]",
+                                    condition="range")
+    good, m, st = _box_ok(build, lo_bad)
     steps = [(lo_ok, True), (lo_bad, good)]
     if good:  # the wider end is certified already
         lo_ok, margin, start = lo_bad, m, st
     while lo_ok - lo_bad > tol:
         mid = 0.5 * (lo_ok + lo_bad)
-        good, m, st = _scheduled_ok(mid, scales, transient)
+        good, m, st = _box_ok(build, mid)
         steps.append((mid, good))
         if verbose:
-            print(f"alpha, beta in [{mid:.4f}, {6.0 - mid:.4f}]: "
-                  f"{'certified, start feasible' if good else 'not certified'}")
+            print(f"{design_model}: alpha, beta in [{mid:.4f}, {6.0 - mid:.4f}]: "
+                  f"{'certified, start feasible' if good else 'not certified'}", flush=True)
         if good:
             lo_ok, margin, start = mid, m, st
         else:
             lo_bad = mid
     lo_rec = math.ceil(lo_ok * 1e6) / 1e6  # rounded inward: the recorded box lies inside
     box = [lo_rec, 6.0 - lo_rec]
-    return {"design_model": "euler", "method": "scheduled", "alpha": box, "beta": box,
+    return {"design_model": design_model, "method": method, "alpha": box, "beta": box,
             "start_feasible": True, "min_margin": margin, "start_margin": start,
             "steps": steps}
+
+
+def scheduled_certified_range(lo_ok: float = 1.2, lo_bad: float = 1.0, *, tol: float = 0.01,
+                              scales: Any = None, transient: int | None = None,
+                              design_model: str = "euler",
+                              verbose: bool = False) -> dict[str, Any]:
+    """:func:`widest_certified_box` of the scheduled family with the report's W, V, U, start
+    and initial error: on the Euler design model with the gains and transient stages of
+    designs.CASE_1_2_SCHEDULED (``design_model="euler"``), or on the exact-ZOH reading of
+    designs.CASE_1_2_SCHEDULED_ZOH (``"zoh"``); ``scales`` and ``transient`` replace the
+    recorded gains and transient count (``transient`` for the Euler reading only)."""
+    if design_model == "euler":
+        def build(lo: float) -> Any:
+            return designs.case_1_2_scheduled_design(lo, 6.0 - lo, scales, transient)
+    elif design_model == "zoh":
+        if transient is not None:
+            raise DimensionError("transient is recorded for the ZOH reading "
+                                 "(CASE_1_2_SCHEDULED_ZOH); pass transient=None")
+
+        def build(lo: float) -> Any:
+            return designs.case_1_2_scheduled_zoh_design(lo, 6.0 - lo, scales)
+    else:
+        raise DimensionError(f"design_model must be 'euler' or 'zoh'; got {design_model!r}")
+    return widest_certified_box(build, lo_ok, lo_bad, tol=tol, design_model=design_model,
+                                verbose=verbose)
+
+
+#: Boxes [lo, 6 - lo] at which :func:`zoh_limits` evaluates the maximal RCI set of the ZOH
+#: reading: the report's box, and the two ends of the bracket (found by bisection to 0.007 with
+#: `python -m tubempc.cases.case_1_2`) where the start leaves it.
+ZOH_RCI_PROBES = (1.0, 1.79, 1.7966)
+
+
+def zoh_limits(probes: Sequence[float] = ZOH_RCI_PROBES) -> list[dict[str, Any]]:
+    """What no controller can do in the exact-ZOH reading, by computation.
+
+    For each lower end lo, the outer bound of the maximal robust control invariant set
+    (:func:`tubempc.tubes.bounds.maximal_rci_outer`: state feedback, lam measured, w in the
+    reading's W = noise + proven model-error bounds, so an upper bound on every output-
+    feedback design) of designs.case_1_2_scheduled_zoh_system(lo, 6 - lo): empty, or whether
+    the report's start lies in it. An empty bound, or a start outside it, proves that no
+    controller is certifiable on that box in this reading.
+    """
+    from tubempc.tubes.bounds import maximal_rci_outer
+
+    start = np.asarray(designs.CASE_1_2_SCHEDULED_ZOH["start"], dtype=float)
+    out = []
+    for lo in probes:
+        bound = maximal_rci_outer(designs.case_1_2_scheduled_zoh_system(lo, 6.0 - lo))
+        empty = bool(bound.set.is_empty)
+        out.append({"alpha": [lo, 6.0 - lo], "beta": [lo, 6.0 - lo],
+                    "maximal_rci_empty": empty, "iterations": bound.iterations,
+                    "converged": bool(bound.converged),
+                    "area": None if empty else float(bound.volume),
+                    "start_in_maximal_rci": (not empty) and bool(bound.set.contains(start))})
+    return out
 
 
 def _error_bound(p: dict) -> dict[str, Any]:
@@ -238,12 +299,15 @@ def reproduce(out_dir: str | Path, progress: Callable[..., None] | None = None
     }
     scheduled, sched_summary = _scheduled_part(out, written)
     summary["scheduled"] = sched_summary
+    zoh_summary = _scheduled_zoh_part(out, written)
+    summary["scheduled_zoh"] = zoh_summary
     summary["certified_ranges"] = [
         {"design_model": "zoh", "method": "offline-tube",
          "alpha": list(p["alpha_beta"][0]), "beta": list(p["alpha_beta"][1]),
          "start_feasible": True, "min_margin": case.design.min_margin},
         {k: v for k, v in sched_summary["certified_range"].items() if k != "steps"},
-        sched_summary["uniform_gain_range"]]
+        sched_summary["uniform_gain_range"],
+        zoh_summary["certified_range"]]
     (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
     written["summary"] = out / "summary.json"
     return written
@@ -306,6 +370,44 @@ def _scheduled_part(out: Path, written: dict[str, Path]) -> tuple[Any, dict[str,
     }
 
 
+def _scheduled_zoh_part(out: Path, written: dict[str, Path]) -> dict[str, Any]:
+    """The scheduled family in the exact-ZOH reading: the widest certified box (the recorded
+    one, re-certified), its closed loop on the exact ZOH plant from the report's start, the
+    computed limits of the reading (:func:`zoh_limits`), fig-4-7-scheduled-zoh.png."""
+    p = designs.CASE_1_2_SCHEDULED_ZOH
+    d = designs.case_1_2_scheduled_zoh_design()
+    start = np.asarray(p["start"], dtype=float)
+    box = plant_box(*p["alpha_beta"])
+    loop = simulate(cstr_plant(d, box, p["noise"]), d.controller(start),
+                    start + INITIAL_ERROR, start, STEPS, CSTRScenario(box, p["noise"]),
+                    rng=np.random.default_rng(SEED))
+    (a0, a1), _ = p["alpha_beta"]
+    written["fig-4-7-scheduled-zoh"] = scheduled_trajectory_figure(
+        loop, d, out / "fig-4-7-scheduled-zoh.png",
+        title=("Fig. 4.7 (scheduled tubes, exact-ZOH plant): CSTR from $\\hat{x}_0$ = "
+               f"(-0.3, -1),\n$\\alpha, \\beta \\in$ [{a0:g}, {a1:g}]$^2$ (report: [1, 5]$^2$), "
+               "W = 0.01 + proven model-error bounds"),
+        axis_labels=("$x_1 = C_A - C_{As}$ (kmol/m$^3$)", "$x_2 = T - T_s$ (K)"),
+        window=((p["x_lb"][0], 0.12), (-3.0, 1.4)))
+    rng_box = {"design_model": "zoh", "method": "scheduled", "alpha": [a0, a1],
+               "beta": [a0, a1], "start_feasible": d.start_margin(start) >= 0,
+               "min_margin": d.min_margin, "start_margin": d.start_margin(start)}
+    return {
+        "certified_range": rng_box,
+        "limits": zoh_limits(),
+        "W": [b.tolist() for b in d.system.W.bounding_box()],
+        "estimation_tube_bbox": [b.tolist() for b in d.estimation_tube.bounding_box()],
+        "terminal_set_bbox": [b.tolist() for b in d.terminal_set.bounding_box()],
+        "regions_per_stage": [st.law.n_regions for st in d.stages],
+        "closed_loop": {"steps": STEPS, "seed": SEED, "plant": "exact ZOH at the true "
+                        "(alpha, beta), uniform in the box every sample",
+                        "violations": loop.violations(), "all_hold": loop.all_hold,
+                        "final_x": np.asarray(loop.x[-1]).tolist()},
+        "bisection": "python -m tubempc.cases.case_1_2 (scheduled_certified_range, "
+                     "design_model='zoh')",
+    }
+
+
 if __name__ == "__main__":  # the scheduled family's certified boxes, printed
     u = designs.CASE_1_2_SCHEDULED_UNIFORM
     print("uniform gain g11 = 0.05 (bisection):")
@@ -313,3 +415,12 @@ if __name__ == "__main__":  # the scheduled family's certified boxes, printed
                                     verbose=True))
     print("per-vertex gains of CASE_1_2_SCHEDULED:")
     print(scheduled_certified_range(1.0, 1.0, verbose=True))
+    print("exact-ZOH reading, g11 = 0.25 (bisection):")
+    print(scheduled_certified_range(1.975, 1.75, tol=0.01, design_model="zoh", verbose=True))
+    print("maximal RCI set of the ZOH reading (bisection on its lower end):")
+    ok, bad = 1.921875, 1.5
+    while ok - bad > 0.01:
+        mid = 0.5 * (ok + bad)
+        (limit,) = zoh_limits((mid,))
+        print(limit, flush=True)
+        ok, bad = (mid, bad) if limit["start_in_maximal_rci"] else (ok, mid)

@@ -16,6 +16,8 @@ minutes).
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from tubempc.sets import Polytope
@@ -424,3 +426,90 @@ def case_1_1_scheduled_design():
 
 
 __all__ += ["CASE_1_1_SCHEDULED", "case_1_1_scheduled_design"]
+
+
+# ----------------------------------- case 1.2: scheduled tubes in the exact-ZOH reading
+#: Case 1.2 with the scheduled family when the plant is the exact ZOH model (the CSTR sampled
+#: at 0.15 min), not the report's Euler model. The design model is the exact-ZOH corner models
+#: A_j = Ad(theta_j) with one common input matrix Bbar (the entrywise mid-range of the corner
+#: Bd_j: the family needs B constant), and W is the report's |w| <= 0.01 plus two proven
+#: bounds over X x U: the bilinear-interpolation error of the corner models against the plant
+#: (:func:`tubempc.plants.cstr_euler_error_bound`, design="zoh": grid plus a rigorous
+#: Lipschitz margin) and (sum_j lam_j Bd_j - Bbar) u, linear in lam and u, so its extremes sit
+#: at a corner j and an end of U: max_j |Bd_j - Bbar| u_max, exact. X is the report's X
+#: bounded below (x1 >= -0.4, x2 >= -3) as in CASE_1_2_ZOH: the region the bound holds on, and
+#: the certificate keeps x in it (T1-X). Gains L_j = [[g a11_j, 0], [0, 0]] with g = 0.25
+#: (g = 0.1, 0.25 and 0.4 give the same start depth at [1.75, 4.25]; 0.4 empties the invariant
+#: set at [1.5, 4.5]); eight transient estimation tubes. The interpolation bound uses 201 grid
+#: points per parameter: its Lipschitz margin shrinks like 1/grid (0.197 K on x2 with 41 points,
+#: 0.039 K with 201, at [1.975, 4.025]^2), and W with it.
+#: ``alpha_beta``: the widest box about (3, 3) with the start feasible lies between lower ends
+#: 1.8555 (start outside D_1 by 5.9e-4) and 1.8625 (inside by 5.8e-4), by bisection
+#: (`python -m tubempc.cases.case_1_2`). The maximal RCI set of this reading (state feedback,
+#: any controller) holds the start only from lower end 1.7966 on (not at 1.79) and is empty on
+#: [1, 5] (:func:`tubempc.cases.case_1_2.zoh_limits`).
+CASE_1_2_SCHEDULED_ZOH = {
+    "Q": np.eye(2), "R": np.array([[0.01]]), "initial_error": (0.01, 0.01),
+    "start": (-0.3, -1.0), "noise": 0.01, "horizon": 0, "transient": 8,
+    "alpha_beta": ((1.8625, 4.1375), (1.8625, 4.1375)),
+    "observer_scales": (0.25, 0.0, 0.0, 0.0),
+    "x_lb": (-0.4, -3.0), "x_ub": (0.08, 1.0), "error_grid_points": 201,
+}
+
+
+def case_1_2_scheduled_zoh_system(lower: float, upper: float, p: dict | None = None
+                                  ) -> LPVSystem:
+    """The exact-ZOH design model of CASE_1_2_SCHEDULED_ZOH over alpha, beta in
+    [lower, upper]: corner matrices Ad_j, the common Bbar, W = noise + the two proven bounds
+    (see the notes above CASE_1_2_SCHEDULED_ZOH). With the recorded parameters (``p`` None)
+    the result is cached per box: the 201-point bound costs seconds and the system is
+    immutable."""
+    if p is None:
+        return _scheduled_zoh_system_cached(float(lower), float(upper))
+    return _scheduled_zoh_system(lower, upper, p)
+
+
+@functools.lru_cache(maxsize=16)
+def _scheduled_zoh_system_cached(lower: float, upper: float) -> LPVSystem:
+    return _scheduled_zoh_system(lower, upper, CASE_1_2_SCHEDULED_ZOH)
+
+
+def _scheduled_zoh_system(lower: float, upper: float, p: dict) -> LPVSystem:
+    from tubempc.plants import cstr_euler_error_bound, cstr_lpv_system
+    from tubempc.plants import cstr_parameter_box as plant_box
+
+    box = plant_box((float(lower), float(upper)), (float(lower), float(upper)))
+    s = cstr_lpv_system(box=box, design="zoh")
+    u_lb, u_ub = s.U.bounding_box()
+    xl, xu = np.asarray(p["x_lb"], dtype=float), np.asarray(p["x_ub"], dtype=float)
+    err = cstr_euler_error_bound(xl, xu, u_lb, u_ub, box=box, design="zoh",
+                                 grid_points=p["error_grid_points"])
+    Bs = np.array([np.asarray(b, dtype=float) for b in s.B])  # (J, 2, 1)
+    Bbar = 0.5 * (Bs.max(axis=0) + Bs.min(axis=0))
+    u_max = float(np.max(np.abs(np.concatenate([u_lb, u_ub]))))
+    input_part = (np.abs(Bs - Bbar).max(axis=0) @ np.array([u_max])).ravel()
+    e = float(p["noise"])
+    W = Polytope.box(err.lb - e - input_part, err.ub + e + input_part)  # boxes add
+    return LPVSystem(list(s.A), [Bbar] * len(s.A), list(s.C), X=Polytope.box(xl, xu), U=s.U,
+                     W=W, V=Polytope.box([-e, -e], [e, e]), nominal=s.nominal_weights)
+
+
+def case_1_2_scheduled_zoh_design(lower: float | None = None, upper: float | None = None,
+                                  scales=None):
+    """The scheduled exact-ZOH design of CASE_1_2_SCHEDULED_ZOH (box and gains replaceable);
+    raises InfeasibleDesignError where no certified design exists with these gains."""
+    from tubempc.scheduled import ScheduledTubeMPC
+
+    p = CASE_1_2_SCHEDULED_ZOH
+    lo = p["alpha_beta"][0][0] if lower is None else float(lower)
+    hi = p["alpha_beta"][0][1] if upper is None else float(upper)
+    system = case_1_2_scheduled_zoh_system(lo, hi)
+    return ScheduledTubeMPC.design(
+        system, p["Q"], p["R"], _box(p["initial_error"]),
+        observer_gains=scheduled_observer_gains(
+            system, p["observer_scales"] if scales is None else scales),
+        horizon=p["horizon"], transient=p["transient"])
+
+
+__all__ += ["CASE_1_2_SCHEDULED_ZOH", "case_1_2_scheduled_zoh_system",
+            "case_1_2_scheduled_zoh_design"]
