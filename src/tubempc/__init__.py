@@ -31,13 +31,15 @@ _LAZY: dict[str, str] = {
     "simulate": "tubempc.sim",
     "ScheduledTubeMPC": "tubempc.scheduled",
     "ScheduledDesign": "tubempc.scheduled",
+    "TrackingTubeMPC": "tubempc.tracking",
+    "TrackingDesign": "tubempc.tracking",
 }
 #: public name -> (module, attribute) where the two differ
 _ALIASES: dict[str, tuple[str, str]] = {
     "load_design": ("tubempc.control.storage", "load_any_design"),
 }
 _SUBMODULES = {"sets", "systems", "synthesis", "tubes", "mpqp", "control", "plants", "sim",
-               "codegen", "hil", "cases", "tolerances", "scheduled"}
+               "codegen", "hil", "cases", "tolerances", "scheduled", "tracking"}
 
 __all__ = ["errors", "TubeMPCError", "DimensionError", "EmptySetError", "InfeasibleDesignError",
            "NotConvergedError", "SolverError", "__version__", *_LAZY, *_ALIASES,

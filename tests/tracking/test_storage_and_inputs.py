@@ -25,6 +25,9 @@ def test_save_load_round_trip(case11_tracking, tmp_path):
     path = d.save(tmp_path / "tracking.json")
     back = TrackingDesign.load(path)
     assert back.kind == "tracking-tube" and back.horizon == d.horizon
+    import tubempc as tm
+
+    assert isinstance(tm.load_design(path), TrackingDesign)  # the loader of every family
     assert [c.name for c in back.certificate] == [c.name for c in d.certificate]
     np.testing.assert_allclose([c.margin for c in back.certificate],
                                [c.margin for c in d.certificate], rtol=1e-9, atol=1e-12)

@@ -200,7 +200,7 @@ def test_delta_is_the_scaled_terminal_set(case11_tracking):
 
 @pytest.mark.slow
 def test_case_1_1_script_runs_clean(tmp_path, capsys):
-    from tubempc.tracking.case_1_1 import main
+    from tubempc.cases.case_1_1_tracking import main
 
     assert main(["--out", str(tmp_path), "--runs", "4"]) == 0
     out = capsys.readouterr().out

@@ -35,7 +35,7 @@ FORMAT_VERSION = 2
 #: The oldest format version :func:`load_design` reads.
 MIN_FORMAT_VERSION = 1
 #: Every design kind a design file may record (one family each).
-DESIGN_KINDS = ("offline-tube", "mayne2006", "scheduled-tube")
+DESIGN_KINDS = ("offline-tube", "mayne2006", "scheduled-tube", "tracking-tube")
 _SHA_KEY = "sha256"
 _SETS = ("estimation_tube", "control_tube", "state_region", "input_region")
 
@@ -149,8 +149,8 @@ def _read_meta(path: Path) -> dict[str, Any]:
 
 
 def design_kind(path: Path) -> str:
-    """The ``kind`` recorded in the design file ``path`` (``"offline-tube"``, ``"mayne2006"``
-    or ``"scheduled-tube"``), read without loading the arrays.
+    """The ``kind`` recorded in the design file ``path`` (one of :data:`DESIGN_KINDS`), read
+    without loading the arrays.
 
     Raises
     ------
@@ -177,13 +177,19 @@ def design_kind(path: Path) -> str:
 
 def load_any_design(path: Path) -> Any:
     """Read any design file, whatever its family: a :class:`tubempc.control.Design`
-    (``offline-tube``, ``mayne2006``) or a :class:`tubempc.scheduled.ScheduledDesign`
-    (``scheduled-tube``), dispatched on the recorded kind and re-checked as its own loader
+    (``offline-tube``, ``mayne2006``), a :class:`tubempc.scheduled.ScheduledDesign`
+    (``scheduled-tube``) or a :class:`tubempc.tracking.TrackingDesign` (``tracking-tube``),
+    dispatched on the recorded kind and re-checked as its own loader
     does. This is what the command line, code generation, HIL and campaigns read."""
-    if design_kind(path) == "scheduled-tube":
+    kind = design_kind(path)
+    if kind == "scheduled-tube":
         from tubempc.scheduled.storage import load_scheduled
 
         return load_scheduled(Path(path))
+    if kind == "tracking-tube":
+        from tubempc.tracking.storage import load_tracking
+
+        return load_tracking(Path(path))
     return load_design(Path(path))
 
 

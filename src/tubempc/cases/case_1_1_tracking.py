@@ -1,11 +1,10 @@
 """Tracking on case 1.1 (report eq. 4.1): reference on x1, the certified regulation tubes of
 ``tubempc.cases.designs.case_1_1_tubes`` reused as they are.
 
-``python -m tubempc.tracking.case_1_1 [--out DIR] [--runs R]`` designs the tracking law, prints
-the time of each stage's mpQP, cross-checks the laws against the on-line QP, runs the closed
-loop -10 -> 3 (unreachable) -> -25 -> 0 from (-3, -8) and ``R`` random-jump runs, counts
-theorem violations and writes ``DIR/tracking-case-1-1.png``. (The case modules live in
-``tubempc.cases``; this one sits here until the tracking case joins them.)
+``python -m tubempc.cases.case_1_1_tracking [--out DIR] [--runs R]`` designs the tracking law,
+prints the time of each stage's mpQP, cross-checks the laws against the on-line QP, runs the
+closed loop -10 -> 3 (unreachable) -> -25 -> 0 from (-3, -8) and ``R`` random-jump runs, counts
+theorem violations and writes ``DIR/tracking-case-1-1.png``.
 """
 
 from __future__ import annotations
@@ -17,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from tubempc.cases import designs
 from tubempc.sets import Polytope
 
 __all__ = ["REFERENCE_RANGE", "OFFSET_WEIGHT", "LEVELS", "build", "closed_loop", "main"]
@@ -36,7 +36,6 @@ INITIAL_ERROR = np.array([0.4, -0.4])
 
 def build(progress: Any = None) -> Any:
     """The tracking design of case 1.1 (tubes of the regulation design, horizon 10)."""
-    from tubempc.cases import designs
     from tubempc.tracking import TrackingTubeMPC
 
     tubes = designs.case_1_1_tubes()
