@@ -25,17 +25,19 @@ def _closed_loops(system: Any, L: Sequence[np.ndarray]) -> list[np.ndarray]:
 
 
 def stationary_tube(system: Any, L: Sequence[np.ndarray],
-                    padding: Polytope | None = None) -> Polytope:
+                    padding: Polytope | None = None, method: str = "auto") -> Polytope:
     """St: (A_j - L_j C_j) St ⊕ W ⊕ (-L_j V) ⊆ St for every j, certified by
     :func:`tubempc.sets.rpi_outer_multi` (Raković et al. 2005, extended to vertex matrices).
 
     With ``padding`` P (containing 0) the set is computed for the disturbance W ⊕ P: it is
     then RPI for W too, with every margin larger by the support of P, and contains P. The
     synthesis uses P = X0_err when the noise is so small that the plain set cannot be certified
-    with the absolute CERTIFICATE_MARGIN (or is smaller than X0_err)."""
+    with the absolute CERTIFICATE_MARGIN (or is smaller than X0_err). ``method`` is that of
+    :func:`tubempc.sets.rpi_outer_multi`."""
     extra = [] if padding is None else [padding]
     return rpi_outer_multi(_closed_loops(system, L),
-                           [[system.W, *extra, (-Lj, system.V)] for Lj in L]).set
+                           [[system.W, *extra, (-Lj, system.V)] for Lj in L],
+                           method=method).set
 
 
 def inflated(P: Polytope) -> Polytope:

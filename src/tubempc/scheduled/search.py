@@ -256,11 +256,15 @@ class _Scorer:
         """St, the valid transient lengths and the sets at the screening length (module
         notes); :meth:`refine` then chooses M for the candidates that are kept."""
         out = _Scored(label, L)
+        # exact vertex iterations in the plane; beyond it their vertex count explodes
+        # (6,374 vertices, 71 s for one candidate of the 3-state library system), so
+        # support functions on a fixed template
+        method = "vertex" if self.s.nx <= 2 else "template"
         try:
-            out.St = stationary_tube(self.s, L)
+            out.St = stationary_tube(self.s, L, method=method)
         except (NotConvergedError, SolverError) as exc:
             try:  # too small to certify with the absolute margin: padded by X0_err
-                out.St = stationary_tube(self.s, L, padding=self.X0)
+                out.St = stationary_tube(self.s, L, padding=self.X0, method=method)
             except (InfeasibleDesignError, NotConvergedError, SolverError):
                 return _fail(out, exc, "E2")
         except InfeasibleDesignError as exc:  # an A_j - L_j C_j is not Schur stable
