@@ -136,7 +136,8 @@ def _format_scheduled(info: dict[str, Any]) -> str:
     ratio_x = num(doa["ratio_to_X"]) if doa["X_bounded"] else "n/a (X is unbounded)"
     lines.append(f"D_1 (the feasible starts xhat0): volume {num(doa['volume'])}; ratio to X "
                  f"{ratio_x}; ratio to the tightened state region (X ∩ state_bounds) ⊖ St "
-                 f"{num(doa['ratio_to_tightened'])}")
+                 f"{num(doa['ratio_to_tightened'])} (above 1 when the transient tubes St_i, "
+                 "smaller than St, let D_1 reach beyond it)")
     lines.append("terminal set D_N:" + _set_line("", info["terminal_set"])[20:])
     found = info.get("info", {})
     if found.get("observer") == "given":

@@ -365,7 +365,8 @@ def build_report(design: Any, out: str | Path, *, x0: Any = None, xhat0: Any = N
     if not sysm.X.is_bounded:
         X_text = ("X is unbounded (no ratio to X); the tightened state region (X ∩ bounds) "
                   f"⊖ St has measure {design.state_region.volume:.4g}, ratio <b>"
-                  f"{area / design.state_region.volume:.4g}</b>")
+                  f"{area / design.state_region.volume:.4g}</b> (above 1 when the transient "
+                  "tubes St_i, smaller than St, let D_1 reach beyond it)")
     else:
         X_text = f"X has measure {X_vol:.4g}; ratio to X <b>{ratio:.4g}</b>"
     cert_summary, cert_full = _certificate_rows(design)
