@@ -165,7 +165,7 @@ def run_figure(result: SimulationResult, *, title: str = "") -> Any:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    if getattr(result.tubes, "kind", None) == "scheduled-tube" and result.x.shape[1] == 2:
+    if getattr(result.tubes, "kind", None) == "scheduled-tube" and result.x.shape[1] >= 2:
         return _scheduled_run_figure(result, title)
     nu = result.u.shape[1]
     fig = plt.figure(figsize=(11, 4.2))
@@ -190,18 +190,24 @@ def run_figure(result: SimulationResult, *, title: str = "") -> Any:
 
 
 def _scheduled_run_figure(result: SimulationResult, title: str) -> Any:
-    """run_figure of a scheduled design (2 states): the stage sets D_i outlined (D_1 darkest),
-    St_i around every xhat_k (cyan), x (yellow) and xhat (red); the applied input over time.
-    This family has no nominal trajectory, so no xbar / ubar is drawn."""
+    """run_figure of a scheduled design: the stage sets D_i outlined (D_1 darkest), St_i
+    around every xhat_k (cyan), x (yellow) and xhat (red), in the plane (x1, x2) (sets of more
+    states drawn as their projections); the applied input over time. This family has no
+    nominal trajectory, so no xbar / ubar is drawn."""
     import matplotlib.pyplot as plt
     from matplotlib.patches import Polygon
+    from scipy.spatial import ConvexHull
 
     from tubempc.sim._sets import vertices_of
     from tubempc.sim.plotting import COLORS
 
+    nx = result.x.shape[1]
+
     def ordered(V: np.ndarray) -> np.ndarray:
-        c = V.mean(axis=0)
-        return V[np.argsort(np.arctan2(V[:, 1] - c[1], V[:, 0] - c[0]))]
+        # the projection on (x1, x2) of a polytope is the hull of its projected vertices
+        P = V[:, :2]
+        return P[ConvexHull(P).vertices] if nx > 2 else P[np.argsort(np.arctan2(
+            P[:, 1] - P[:, 1].mean(), P[:, 0] - P[:, 0].mean()))]
 
     design = result.tubes
     N = len(design.stages)
@@ -209,7 +215,7 @@ def _scheduled_run_figure(result: SimulationResult, title: str) -> Any:
     grid = fig.add_gridspec(result.u.shape[1], 2, width_ratios=(1.1, 1))
     ax = fig.add_subplot(grid[:, 0])
     for i, st in enumerate(design.stages, start=1):
-        V = ordered(vertices_of(st.domain, f"stages[{i - 1}].domain", 2))
+        V = ordered(vertices_of(st.domain, f"stages[{i - 1}].domain", nx))
         shade = 0.25 + 0.6 * (i - 1) / max(N - 1, 1)
         ax.add_patch(Polygon(V, closed=True, fill=False, lw=1.0 if i in (1, N) else 0.5,
                              edgecolor=str(shade), zorder=1,
@@ -221,8 +227,8 @@ def _scheduled_run_figure(result: SimulationResult, title: str) -> Any:
             continue
         if i not in tubes:
             tubes[i] = ordered(vertices_of(design.stages[i - 1].estimation_tube,
-                                           f"stages[{i - 1}].estimation_tube", 2))
-        ax.add_patch(Polygon(tubes[i] + result.xhat[k], closed=True, alpha=0.3, lw=0.5,
+                                           f"stages[{i - 1}].estimation_tube", nx))
+        ax.add_patch(Polygon(tubes[i] + result.xhat[k, :2], closed=True, alpha=0.3, lw=0.5,
                              facecolor=COLORS["estimation_tube"],
                              edgecolor=COLORS["estimation_tube"], zorder=2,
                              label="St_i around xhat" if k == 0 else None))
@@ -235,7 +241,9 @@ def _scheduled_run_figure(result: SimulationResult, title: str) -> Any:
     ax.set_ylabel("x2")
     ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.14), ncol=2, fontsize=8,
               frameon=False)
-    ax.set_title(title or "closed loop (scheduled design)", fontsize=10)
+    ax.set_title((title or "closed loop (scheduled design)")
+                 + (f" (sets projected on x1, x2 of {nx} states)" if nx > 2 else ""),
+                 fontsize=10)
     lo, hi = design.system.U.bounding_box()
     for c in range(result.u.shape[1]):
         axu = fig.add_subplot(grid[c, 1])
