@@ -120,6 +120,20 @@ def test_certified_levels(case):
     assert not case_3.certified(d, m, designs.CASE_3_INLET_2PCT_K, 0.1)
 
 
+def test_a_W_below_the_proven_residual_is_refused(case):
+    """W of the design holds the proven residual bound (plus the inlet); a W 5 % smaller in
+    every direction does not, and the design step refuses it by name."""
+    from tubempc.errors import InfeasibleDesignError
+    from tubempc.sets import Polytope
+
+    W = case.design.system.W
+    assert case_3.residual_budget_margin(W, case.model, 0.2) >= -1e-9
+    lb, ub = W.bounding_box()
+    with pytest.raises(InfeasibleDesignError, match="exceeds W") as err:
+        case_3.require_residual_budget(Polytope.box(0.95 * lb, 0.95 * ub), case.model, 0.2)
+    assert err.value.condition == "W-residual" and err.value.margin < 0
+
+
 def test_bed_plant_rejects_bad_inlet_bound(case):
     with pytest.raises(DimensionError, match="inlet_K"):
         case_3.bed_plant(case.design, case.model, -1.0)

@@ -10,7 +10,9 @@ acting on top of the equilibrium feedforward ``u_ff(theta)`` of
 inlet air temperature is ``T_in = u_s + u_ff(theta) + u + d`` with ``u`` the tube controller's
 output and ``d`` the inlet disturbance.  W holds the sampled bound of everything the design
 model leaves out over the design box X x U, and X *is* that box, so the theorem's ``x_k in X``
-keeps the plant where the bound was computed (docs/cases.md).
+keeps the plant where the bound was computed (docs/cases.md).  That residual bound is proven
+(interval arithmetic on the twin's RK4 map, :mod:`tubempc.plants.bed_enclosure`), and a design
+whose W does not hold it is refused (:func:`require_residual_budget`).
 
 Case studies (the report isolates one uncertainty per case; all start from the same
 estimate, 67 C, 3 K below the set point):
@@ -40,16 +42,22 @@ import numpy as np
 from tubempc.cases import designs
 from tubempc.cases.figures import time_series_figure
 from tubempc.control import Design, OfflineTubeMPC
-from tubempc.errors import DimensionError
+from tubempc.errors import DimensionError, InfeasibleDesignError
 from tubempc.plants import DEFAULT_FLUIDIZED_BED, BedDesignModel, FluidizedBedPlant
-from tubempc.plants.bed_feedforward import bed_feedforward_input, bed_theta_from_weights
+from tubempc.plants.bed_feedforward import (
+    bed_feedforward_input,
+    bed_theta_from_weights,
+    feedforward_residual_bound,
+)
 from tubempc.sets import Polytope
 from tubempc.sim import CallablePlant, simulate
 from tubempc.sim.scenarios import Adversarial
+from tubempc.tolerances import SUBSET_TOL
 
 __all__ = ["STEPS", "SETTLE_STEPS", "START", "INITIAL_ERROR", "Case3", "BedScenario", "build",
            "bed_plant", "run", "setpoint_bound", "reproduce", "CASES", "RunSummary",
-           "summarise", "certified", "physical_margin"]
+           "summarise", "certified", "physical_margin", "residual_budget_margin",
+           "require_residual_budget"]
 
 #: Closed-loop length: 90 samples of 60 s = 90 min (the thermal time constant is 24 min).
 STEPS = 90
@@ -84,6 +92,7 @@ def _design(model: BedDesignModel, progress: Callable[..., None] | None = None,
             **overrides: Any) -> Design:
     p = dict(designs.CASE_3, **overrides)
     system = designs.case_3_system(p["noise_K"], p["inlet_K"], model=model)
+    require_residual_budget(system.W, model, p["inlet_K"])
     return OfflineTubeMPC.design(system, p["Q"], p["R"], p["horizon"],
                                  tubes=designs.case_3_tubes(system, **overrides),
                                  progress=progress)
@@ -219,8 +228,14 @@ def summarise(case: Case3, label: str, scenario: str, result: Any, certified: bo
     T_err = np.abs(np.asarray(result.x)[:, 1])
     margin = physical_margin(case, result)
     theorem = int(sum(result.violations().values()))
-    return RunSummary(label, scenario, float(T_err[SETTLE_STEPS:].max()), float(margin.min()),
-                      theorem + int(np.count_nonzero(margin < 0.0)), certified,
+    # A run the controller stopped (no feasible stage problem: possible only outside the
+    # certified W and V) counts as one more violation; before SETTLE_STEPS it has no settled
+    # set-point error (NaN in the table).
+    stopped = int(result.stop_reason is not None)
+    settled = T_err[SETTLE_STEPS:]
+    return RunSummary(label, scenario, float(settled.max()) if settled.size else float("nan"),
+                      float(margin.min()),
+                      theorem + int(np.count_nonzero(margin < 0.0)) + stopped, certified,
                       float(T_err.max()))
 
 
@@ -241,22 +256,44 @@ CASES: dict[str, tuple[str, str, list[tuple[str, dict[str, float], float, float]
 }
 
 
+def residual_budget_margin(W: Polytope, model: BedDesignModel, inlet_K: float) -> float:
+    """Smallest margin (in W's units, mol/m3 or K) by which the box of W holds the *proven*
+    feedforward residual bound over the design box plus the inlet disturbance through every
+    B_j; negative when the proof exceeds W's budget.
+
+    The residual is bounded over |u| <= u_box + max(inlet_K, CASE_3's inlet): a bound over a
+    larger input range holds on the smaller one, and it is the bound the design itself used.
+    """
+    p = designs.CASE_3
+    xb = np.asarray(p["x_box"], dtype=float)
+    ub = float(p["u_box"]) + max(float(inlet_K), float(p["inlet_K"]))
+    res = feedforward_residual_bound(model, -xb, xb, [-ub], [ub])
+    need = np.max(np.abs(model.B[:, :, 0]), axis=0) * inlet_K
+    W_lb, W_ub = W.bounding_box()
+    return float(min(np.min(W_ub - (res.ub + need)), np.min((res.lb - need) - W_lb)))
+
+
+def require_residual_budget(W: Polytope, model: BedDesignModel, inlet_K: float) -> float:
+    """:func:`residual_budget_margin`, raising InfeasibleDesignError (condition "W-residual")
+    when it is negative: a design whose W does not hold the proven residual is refused."""
+    margin = residual_budget_margin(W, model, inlet_K)
+    # W's bounding box comes from LPs: a W built as exactly this bound reads back within
+    # SUBSET_TOL of it, which is not a violation.
+    if margin < -SUBSET_TOL:
+        raise InfeasibleDesignError(
+            f"the proven feedforward residual bound plus the inlet disturbance (+-{inlet_K} K) "
+            f"exceeds W by {-margin:.4g}: W must grow, or the design box (CASE_3 x_box, u_box) "
+            "shrink", condition="W-residual", margin=margin)
+    return margin
+
+
 def certified(design: Design, model: BedDesignModel, inlet_K: float, noise_K: float) -> bool:
     """Whether noise within +-noise_K lies in the design's V and the inlet disturbance
-    within +-inlet_K, through every B_j, in its W (the residual part of W is not counted:
-    the check is that the disturbance's share fits beside the residual bound)."""
+    within +-inlet_K, through every B_j, fits in its W beside the proven residual bound."""
     V_lb, V_ub = design.system.V.bounding_box()
     if noise_K > min(-V_lb[0], V_ub[0]):
         return False
-    p = designs.CASE_3
-    xb = np.asarray(p["x_box"], dtype=float)
-    ub = float(p["u_box"])
-    from tubempc.plants.bed_feedforward import feedforward_residual_bound
-
-    res = feedforward_residual_bound(model, -xb, xb, [-ub - inlet_K], [ub + inlet_K])
-    need = np.max(np.abs(model.B[:, :, 0]), axis=0) * inlet_K
-    W_lb, W_ub = design.system.W.bounding_box()
-    return bool(np.all(res.ub + need <= W_ub) and np.all(res.lb - need >= W_lb))
+    return residual_budget_margin(design.system.W, model, inlet_K) >= -SUBSET_TOL
 
 
 def _series(case: Case3, result: Any) -> np.ndarray:

@@ -209,7 +209,8 @@ def case_1_2_search(**options) -> TubeSequence:
 #: Case 3 (report sec. 4 (3), Table 3.1) design parameters.  The tube controller acts on top of
 #: the equilibrium feedforward u_ff(theta) of tubempc.plants.bed_feedforward (theta is known
 #: from the measured scheduling weights, docs/theory.md); W = inlet disturbance through B_j + the
-#: sampled bound of the feedforward residual rho over the design box below, which is also the
+#: proven bound (interval arithmetic, tubempc.plants.bed_enclosure) of the feedforward residual
+#: rho over the design box below, which is also the
 #: design state constraint X (so the theorem's x_k in X keeps the plant where the bound holds).
 #: U is a design choice inside the physical inlet range less the feedforward's span
 #: ([-8.9, 7.5] K): |u| <= 12 K keeps T_in in [25, 90] C and the residual small.
@@ -228,12 +229,15 @@ CASE_3 = {
 CASE_3_NOISE_2PCT_K: float = 0.02 * 70.0
 CASE_3_INLET_2PCT_K: float = 0.02 * (325.2486 - 273.15)
 
-#: Certified variant for case 3.4's +-2 % inlet disturbance: the same gains, a region half as
-#: large (r = 0.15); found by the same grid. For the +-2 % noise of case 3.3 (1.4 K) no point of
+#: Certified variant for case 3.4's +-2 % inlet disturbance: the same gains, a smaller region
+#: (r = 0.2). With the sampled residual bound (before issue 14) r = 0.15 certified and held the
+#: start; the proven bound is smaller (T upper 0.254 K against 0.410), so the stationary tube
+#: Sb_1 = Sb_N shrank and (0, -3) left the stage-1 domain at r = 0.15; r = 0.2, 0.25, 0.3 all
+#: certify and hold the start (set-point bounds 3.30, 3.35, 3.41 K). For the +-2 % noise of case 3.3 (1.4 K) no point of
 #: that grid (L_2 in 0.2..0.8, K = -dlqr(Q, R), r in {0.15, 0.3}, design boxes |T - 70 C| <=
 #: 6, 9, 12 K with |u| <= 12, 12, 15 K) certifies: T1 fails (Xbar_1 empty) or R_N ∩ (X ⊖ St_N) is
 #: empty: the noise enters both tubes through L.
-CASE_3_INLET_2PCT = {"inlet_K": CASE_3_INLET_2PCT_K, "region_sizes": (0.15,)}
+CASE_3_INLET_2PCT = {"inlet_K": CASE_3_INLET_2PCT_K, "region_sizes": (0.2,)}
 
 __all__ += ["CASE_3", "CASE_3_NOISE_2PCT_K", "CASE_3_INLET_2PCT_K", "CASE_3_INLET_2PCT",
             "case_3_model",
@@ -250,7 +254,7 @@ def case_3_model():
 def case_3_system(noise_K: float | None = None, inlet_K: float | None = None, model=None, *,
                   x_box=None, u_box=None) -> LPVSystem:
     """The case-3 design system: vertices of the bed model at 60 s, C = [0 1], X the design
-    box of CASE_3, |u| <= CASE_3["u_box"], W = B_j [-inlet_K, inlet_K] + the sampled residual
+    box of CASE_3, |u| <= CASE_3["u_box"], W = B_j [-inlet_K, inlet_K] + the proven residual
     bound of the feedforward loop over X x U (plus the inlet range), V = [-noise_K, noise_K]."""
     from tubempc.plants.bed_feedforward import feedforward_residual_bound
 

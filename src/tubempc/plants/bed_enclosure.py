@@ -47,7 +47,8 @@ from tubempc.plants.intervals import Interval, ProvenRange, as_interval, interva
 from tubempc.tolerances import BED_TWIN_ROUNDING_ALLOWANCE
 
 __all__ = ["RESIDUAL_KINDS", "BedConstants", "bed_constants", "bed_step_generic",
-           "bed_residual_function", "ProvenBedBound", "prove_bed_bound", "cached_bed_bound"]
+           "bed_residual_function", "ProvenBedBound", "prove_bed_bound", "cached_bed_bound",
+           "bed_equilibrium"]
 
 #: The one-step errors that can be bounded (module notes).
 RESIDUAL_KINDS: tuple[str, ...] = ("feedforward", "linearisation", "nominal", "offset")
@@ -122,6 +123,12 @@ def bed_step_generic(c: BedConstants, fk: Any, fh: Any, M: Any, T: Any, u: Any,
 
 def _feedforward_inlet(c: BedConstants, model: BedDesignModel, fk: Any, fh: Any) -> Any:
     """``u_s + u_ff(theta)``: the inlet (K) that holds 70 C at theta (bed_feedforward_input)."""
+    return bed_equilibrium(c, fk, fh)[1]
+
+
+def bed_equilibrium(c: BedConstants, fk: Any, fh: Any) -> tuple[Any, Any]:
+    """``([M]_eq, T_in)`` of the steady state at 70 C for factors (fk, fh): Interval/Jet-valued
+    in exact real arithmetic (FluidizedBedPlant.equilibrium)."""
     p = c.params
     T = _exact(p.operating_temperature_K)
     k_arr = c.kp_cs * (-(c.e_over_r / T)).exp()
@@ -130,7 +137,7 @@ def _feedforward_inlet(c: BedConstants, model: BedDesignModel, fk: Any, fh: Any)
     M = c.m_feed / (1.0 + k_eff)
     q = rate_per_M * M * fh * c.dh_vb
     ua = c.g_plus_ua - c.g
-    return T - (q - ua * (T - p.ambient_K)) / c.g
+    return M, T - (q - ua * (T - p.ambient_K)) / c.g
 
 
 def _normalised(model: BedDesignModel, fk: Any, fh: Any) -> tuple[Any, Any]:
