@@ -79,9 +79,10 @@ __all__ = ["search_scheduled", "gain_candidates", "invariant_ellipsoid_gains"]
 _CONTRACTIONS = (0.1, 0.5)
 #: halvings of every candidate gain (beta = 1, 1/2, ..., 2^-_HALVINGS).
 _HALVINGS = 5
-#: iterations of the maximal RCI set of one candidate (where it converges it takes 3-14 on
-#: the library's systems; a slower one counts as a failure of the candidate, "RCI").
-_RCI_MAX_ITER = 50
+#: iterations of the maximal RCI set of one candidate (where it converges it takes 3-15 on
+#: the 2-state library systems, 57 for the Kalman gain of the 3-state one; a slower one
+#: counts as a failure of the candidate, "RCI").
+_RCI_MAX_ITER = 100
 #: halvings in the diagnosis (it asks only whether some candidate certifies).
 _DIAGNOSIS_HALVINGS = 2
 #: transient lengths M tried (for fixed gains), in increasing order.
