@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from tubempc.errors import DimensionError
-from tubempc.plants import FluidizedBedPlant, bed_design_model
+from tubempc.plants import bed_design_model
 from tubempc.plants.bed_offset_free import (
     design_offset_free_estimator,
-    equilibrium_defect,
+    simulate_offset_free,
     stationary_offset_free,
 )
 from tubempc.systems.parameters import ParameterBox
@@ -46,39 +46,6 @@ def test_more_noise_is_refused_not_hidden(case_32):
     assert not loud.ok and min(loud.margins.values()) < 0.0
 
 
-def _run(model, st, f_H, steps, rng, ramp=0.0, noise=0.1, inlet=0.2):
-    """Offset-free loop on the nonlinear twin from inside the stationary tubes; returns
-    (every claim held at every step, largest |T - 70 C| seen)."""
-    E, d_of = equilibrium_defect(model)
-    Ab, Bb = model.A.mean(axis=0), model.B.mean(axis=0)
-    Aa = np.block([[Ab, E[:, None]], [np.zeros((1, 2)), np.ones((1, 1))]])
-    Ba = np.vstack([Bb, [[0.0]]])
-    # start: estimation error and control error at random points of half their tubes
-    zt = 0.5 * st.St.vertices[rng.integers(len(st.St.vertices))]
-    xi = 0.5 * st.Sb.vertices[rng.integers(len(st.Sb.vertices))]
-    d = float(d_of(1.0, f_H).mid)
-    dhat = d - zt[2]
-    x = xi + st.a * dhat + zt[:2]
-    zhat = np.r_[x - zt[:2], dhat]
-    worst_T, held = 0.0, True
-    for _ in range(steps):
-        z = np.r_[x, d]
-        held &= bool((z - zhat) in st.St)  # estimation error in St_N
-        held &= bool((zhat[:2] - st.a * zhat[2]) in st.Sb)  # control error in Sb_N
-        held &= bool(abs(x[1]) <= st.setpoint_bound)
-        worst_T = max(worst_T, abs(x[1]))
-        v = noise * rng.choice([-1.0, 1.0])
-        w = inlet * rng.choice([-1.0, 1.0])
-        nu = x[1] + v - zhat[1]
-        u = st.b * zhat[2] + float((st.K @ (zhat[:2] - st.a * zhat[2]))[0])
-        plant = FluidizedBedPlant(k_p_factor=1.0, dH_factor=f_H)
-        x = plant.step(model.x_s + x, model.u_s + u, w, model.dt_s) - model.x_s
-        zhat = Aa @ zhat + Ba[:, 0] * u + st.L[:, 0] * nu
-        f_H = float(np.clip(f_H + ramp, 0.8, 1.2))
-        d = float(d_of(1.0, f_H).mid)
-    return held, worst_T
-
-
 def test_offset_free_loop_on_the_nonlinear_twin_stays_in_its_tubes(case_32):
     """Theorem for the stationary stage, on the twin (not the model): constant dH at random
     factors, inlet and noise at their vertices, 60 samples each; and dH drifting at 4e-4 per
@@ -86,11 +53,13 @@ def test_offset_free_loop_on_the_nonlinear_twin_stays_in_its_tubes(case_32):
     model, st = case_32
     rng = np.random.default_rng(14)
     for f_H in (0.8, 0.93, 1.0, 1.11, 1.2):
-        held, worst = _run(model, st, f_H, 60, rng)
-        assert held and worst <= st.setpoint_bound
-    assert _run(model, st, 0.81, 60, rng, ramp=4e-4)[0]
+        run = simulate_offset_free(model, st, (1.0, f_H), 60, rng)
+        assert run.violations == 0 and np.abs(run.x[:, 1]).max() <= st.setpoint_bound
+    ramp = np.column_stack([np.ones(61), 0.81 + 4e-4 * np.arange(61)])
+    run = simulate_offset_free(model, st, ramp, 60, rng)
+    assert run.violations == 0 and np.abs(np.diff(run.d)).max() <= 0.01
     # the same loop with noise 15 times V must be caught leaving its tubes
-    assert not _run(model, st, 1.0, 60, rng, noise=1.5)[0]
+    assert simulate_offset_free(model, st, (1.0, 1.0), 60, rng, noise_K=1.5).violations > 0
 
 
 def test_estimator_from_no_knowledge_is_certified_and_its_tubes_stay_large():

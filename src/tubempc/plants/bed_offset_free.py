@@ -58,7 +58,8 @@ from tubempc.tubes._build import (
 
 __all__ = ["OffsetFreeEstimator", "augmented_model", "disturbance_range",
            "design_offset_free_estimator", "StationaryCheck", "stationary_check",
-           "equilibrium_defect", "StationaryOffsetFree", "stationary_offset_free"]
+           "equilibrium_defect", "StationaryOffsetFree", "stationary_offset_free",
+           "OffsetFreeRun", "simulate_offset_free"]
 
 E_T = np.array([0.0, 1.0, 0.0])
 E_D = np.array([0.0, 0.0, 1.0])
@@ -431,3 +432,72 @@ def stationary_offset_free(model: BedDesignModel, *, poles: Any = (0.7, 0.75, 0.
     return StationaryOffsetFree(E=E, L=L, K=K, a=a, b=b, d_range=(d_lo, d_hi), g_lb=g_lb,
                                 g_ub=g_ub, St=St, Sb=Sb,
                                 setpoint_bound=float(max(ext[2], ext[3])), margins=margins)
+
+
+@dataclass(frozen=True)
+class OffsetFreeRun:
+    """A closed loop of the stationary offset-free law on the nonlinear twin.
+
+    ``x`` (k+1, 2) deviation states, ``u`` (k,) applied inlet deviations, ``w``, ``v`` (k,) the
+    inlet disturbance and noise, ``d`` (k+1,) the true disturbance, ``held`` (k+1,) whether
+    zt in St_N, xi in Sb_N and |T| <= the set-point bound held at each sample.
+    """
+
+    x: np.ndarray
+    u: np.ndarray
+    w: np.ndarray
+    v: np.ndarray
+    d: np.ndarray
+    held: np.ndarray
+
+    @property
+    def violations(self) -> int:
+        """Samples at which a claim of the stationary certificate failed."""
+        return int(np.count_nonzero(~self.held))
+
+
+def simulate_offset_free(model: BedDesignModel, st: StationaryOffsetFree, factors: Any,
+                         steps: int, rng: np.random.Generator, *, noise_K: float = 0.1,
+                         inlet_K: float = 0.2, start_fraction: float = 0.5
+                         ) -> OffsetFreeRun:
+    """Run the offset-free loop (observer, target, u = u_t + K xi) on the nonlinear twin.
+
+    ``factors``: (steps, 2) rows (k_p, dH) per sample, or one (2,) row for constant ones.
+    The start is a random vertex of ``start_fraction`` St_N (estimation error) and of
+    ``start_fraction`` Sb_N (control error) about the true theta-equilibrium; inlet and noise
+    are drawn at the vertices of their bounds.
+    """
+    from tubempc.plants.fluidized_bed import FluidizedBedPlant
+
+    f = np.asarray(factors, dtype=float)
+    f = np.broadcast_to(f, (int(steps) + 1, 2)) if f.ndim == 1 else f
+    if f.shape != (int(steps) + 1, 2) or not 0.0 <= start_fraction <= 1.0:
+        raise DimensionError(f"factors must be (2,) or (steps + 1, 2) = ({steps + 1}, 2); got "
+                             f"{np.shape(factors)}; start_fraction in [0, 1]")
+    _, d_of = equilibrium_defect(model)
+    Ab, Bb = model.A.mean(axis=0), model.B.mean(axis=0)
+    Aa = np.block([[Ab, st.E[:, None]], [np.zeros((1, 2)), np.ones((1, 1))]])
+    zt = start_fraction * st.St.vertices[rng.integers(len(st.St.vertices))]
+    xi = start_fraction * st.Sb.vertices[rng.integers(len(st.Sb.vertices))]
+    d = np.array([float(d_of(fk, fh).mid) for fk, fh in f])
+    x = np.empty((steps + 1, 2))
+    x[0] = xi + st.a * (d[0] - zt[2]) + zt[:2]
+    zhat = np.r_[x[0] - zt[:2], d[0] - zt[2]]
+    u, w, v = np.empty(steps), np.empty(steps), np.empty(steps)
+    held = np.ones(steps + 1, dtype=bool)
+    for k in range(steps + 1):
+        held[k] = (bool(np.r_[x[k], d[k]] - zhat in st.St)
+                   and bool(zhat[:2] - st.a * zhat[2] in st.Sb)
+                   and abs(x[k, 1]) <= st.setpoint_bound)
+        if k == steps:
+            break
+        v[k] = noise_K * rng.choice([-1.0, 1.0])
+        w[k] = inlet_K * rng.choice([-1.0, 1.0])
+        nu = x[k, 1] + v[k] - zhat[1]
+        u[k] = st.b * zhat[2] + float((st.K @ (zhat[:2] - st.a * zhat[2]))[0])
+        plant = FluidizedBedPlant(k_p_factor=f[k, 0], dH_factor=f[k, 1])
+        x[k + 1] = plant.step(model.x_s + x[k], model.u_s + u[k], w[k], model.dt_s) - model.x_s
+        zhat = Aa @ zhat + np.r_[Bb[:, 0], 0.0] * u[k] + st.L[:, 0] * nu
+    for arr in (x, u, w, v, d, held):
+        arr.setflags(write=False)
+    return OffsetFreeRun(x=x, u=u, w=w, v=v, d=d, held=held)
