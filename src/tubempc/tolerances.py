@@ -257,6 +257,15 @@ MPQP_NEAR_MISS_TOL: float = 1e-8
 #: float64: the same operations in a different order than numpy, measured <= 4e-16.
 CODEGEN_SCHEDULED_FLOAT32_TOL: float = 1e-5
 CODEGEN_SCHEDULED_FLOAT64_TOL: float = 1e-12
+#: Generated firmware of the tracking family (tubempc.codegen, issue 17) against
+#: tubempc.tracking.TrackingController: largest |u_C - u_Python| and |xhat+_C - xhat+_Python|
+#: relative to max(1, |(xhat, r)|), one step from the same state (the controller's own
+#: dynamics with y given are not stable, so two free-running copies drift apart from rounding
+#: alone, ~1.35x per step on case 1.1). float32 rounds the law F (xhat, r) + f and the observer
+#: (~6e-8 relative per product); 1e-5 is rounding with a margin while a wrong region, gain or
+#: reference (|du| ~ 1e-2) fails. float64: numpy's operations in another order (<= 1e-14).
+CODEGEN_TRACKING_FLOAT32_TOL: float = 1e-5
+CODEGEN_TRACKING_FLOAT64_TOL: float = 1e-12
 
 #: Interval arithmetic (tubempc.plants.intervals): libm's and numpy's ``exp`` are faithful, not
 #: correctly rounded (glibc: < 1 ulp; numpy's SIMD double exp: < 4 ulp), so an interval ``exp``

@@ -370,8 +370,9 @@ int tmpc_law_batch(unsigned stage, long n, const tmpc_real *xs, tmpc_real *us, i
 {
     long i;
     for (i = 0; i < n; ++i) {
-        status[i] = tmpc_law(stage, xs + i * TMPC_NX, us + i * TMPC_NU);
-        region[i] = tmpc_locate(stage, xs + i * TMPC_NX);
+        /* the laws' point: xhat, or (xhat, r) in the tracking family (TMPC_NP values) */
+        status[i] = tmpc_law(stage, xs + i * TMPC_NP, us + i * TMPC_NU);
+        region[i] = tmpc_locate(stage, xs + i * TMPC_NP);
     }
     return 0;
 }

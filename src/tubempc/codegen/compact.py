@@ -150,14 +150,16 @@ def _encode(N: np.ndarray, c: np.ndarray, precision: str) -> tuple[np.ndarray, n
 
 
 def _laws(t: FirmwareTables) -> tuple[np.ndarray, np.ndarray]:
-    """The composed input law u = F x + f of every region."""
-    nx, nu = t.nx, t.nu
+    """The composed input law u = F p + f of every region; p = xhat, or (xhat, r) in the
+    tracking family, where xhat = E p with E = [I 0] and F = G_u + K_i (E - G_x)."""
+    nx, nu, npar = t.nx, t.nu, t.np_
     Gx, gx = t.gain[:, :nx, :], t.offset[:, :nx]
     Gu, gu = t.gain[:, nx:, :], t.offset[:, nx:]
     K = t.K[t.region_stage]  # (regions, nu, nx)
-    F = Gu + np.einsum("rij,rjk->rik", K, np.eye(nx)[None] - Gx)
+    E = np.eye(nx, npar)
+    F = Gu + np.einsum("rij,rjk->rik", K, E[None] - Gx)
     f = gu - np.einsum("rij,rj->ri", K, gx)
-    return F.reshape(-1, nu, nx), f.reshape(-1, nu)
+    return F.reshape(-1, nu, npar), f.reshape(-1, nu)
 
 
 def _dedup_laws(F: np.ndarray, f: np.ndarray, precision: str
@@ -195,7 +197,7 @@ def compact_tables(t: FirmwareTables, precision: str, layout: str = "regions",
     N = np.vstack([t.node_normals, t.row_H])
     c = np.concatenate([t.node_offsets, t.row_h])
     hp, code = _encode(N, c, precision)
-    n_nodes, nx = t.n_nodes, t.nx
+    n_nodes, nx = t.n_nodes, t.np_
     F, f, law_idx = _dedup_laws(*_laws(t), precision)
     return CompactTables(
         precision=precision, hp_normal=_ro(hp[:, :nx]), hp_offset=_ro(hp[:, nx]),
@@ -333,7 +335,7 @@ def _compact_domain(t: FirmwareTables, precision: str,
         rows_h.append(t.row_h[sl])
         r_start.append(r_start[-1] + sl.stop - sl.start)
     d_start = np.concatenate([[0], np.cumsum([A.shape[0] for A, _ in domains])])
-    nx = t.nx
+    nx = t.np_  # the law's parameter dimension
     # only the domain facets and the rows of checked regions go through the shared table
     N = np.vstack([*[A for A, _ in domains], *rows_H]).reshape(-1, nx)
     c = np.concatenate([*[b for _, b in domains], *rows_h])

@@ -2,8 +2,9 @@
 
 :class:`HostFirmware` loads ``build/host/libtubempc.so`` of an exported folder and offers the
 same ``step(y, lam)`` as :class:`tubempc.control.TubeMPCController` (plus the C status), the
-scheduled family's stateless ``act`` (``tmpc_act``), and a batched law evaluation (one C call
-for many points, so 10^5 states cost milliseconds).
+scheduled family's stateless ``act`` (``tmpc_act``), the tracking family's ``step_ref(y, lam,
+r)`` (``tmpc_step_ref``, as :meth:`tubempc.tracking.TrackingController.step`), and a batched
+law evaluation (one C call for many points, so 10^5 states cost milliseconds).
 """
 
 from __future__ import annotations
@@ -35,13 +36,17 @@ class HostFirmware:
         ``(nx, nu, ny, nv)`` of the design.
     precision:
         ``"float32"`` or ``"float64"``, as exported.
+    nr:
+        References of a tracking design (0 for the other families): the laws' point is then
+        (xhat, r), of dimension ``nx + nr``.
     """
 
     def __init__(self, outdir: str | Path, dims: tuple[int, int, int, int],
-                 precision: str) -> None:
+                 precision: str, nr: int = 0) -> None:
         bdir = build(outdir, "host")
         self._lib = ctypes.CDLL(str((bdir / "libtubempc.so").resolve()))
         self.nx, self.nu, self.ny, self.nv = dims
+        self.nr = int(nr)
         self.dtype = np.float32 if precision == "float32" else np.float64
         real = ctypes.c_float if precision == "float32" else ctypes.c_double
         self._real_p = ctypes.POINTER(real)
@@ -95,6 +100,29 @@ class HostFirmware:
         code = self._lib.tmpc_step(self._state, self._ptr(yv), self._ptr(lv), self._ptr(u))
         return u.astype(float), STATUS_NAMES[code]
 
+    def step_ref(self, y: Any, lam: Any, r: Any) -> tuple[np.ndarray, str]:
+        """One ``tmpc_step_ref`` of the tracking family; values passed as they are (NaN,
+        Inf, a reference outside the range), only shapes checked. Returns ``(u, status)``.
+
+        Raises
+        ------
+        CodegenError
+            The firmware is not of the tracking family, or a shape is wrong.
+        """
+        if not self.nr or not hasattr(self._lib, "tmpc_step_ref"):
+            raise CodegenError("tmpc_step_ref is the tracking family's step; this firmware "
+                               "was exported from another family (or nr was not given)")
+        yv = np.ascontiguousarray(np.asarray(y, dtype=self.dtype).reshape(-1))
+        lv = np.ascontiguousarray(np.asarray(lam, dtype=self.dtype).reshape(-1))
+        rv = np.ascontiguousarray(np.asarray(r, dtype=self.dtype).reshape(-1))
+        if yv.shape != (self.ny,) or lv.shape != (self.nv,) or rv.shape != (self.nr,):
+            raise CodegenError(f"y must have shape ({self.ny},), lam ({self.nv},) and r "
+                               f"({self.nr},); got {yv.shape}, {lv.shape} and {rv.shape}")
+        u = np.zeros(self.nu, dtype=self.dtype)
+        code = self._lib.tmpc_step_ref(self._state, self._ptr(yv), self._ptr(lv),
+                                       self._ptr(rv), self._ptr(u))
+        return u.astype(float), STATUS_NAMES[code]
+
     def act(self, stage: int, xhat: Any, y: Any, lam: Any) -> tuple[np.ndarray, np.ndarray, str]:
         """One ``tmpc_act`` of the scheduled family (no state): ``(u, xhat_next, status)``,
         as :meth:`tubempc.scheduled.ScheduledController.peek` at ``stage``. Values are passed
@@ -121,11 +149,13 @@ class HostFirmware:
         return u.astype(float), xn.astype(float), STATUS_NAMES[code]
 
     def law_many(self, stage: int, X: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``tmpc_law`` and ``tmpc_locate`` at every row of ``X`` (k, nx) in one C call.
+        """``tmpc_law`` and ``tmpc_locate`` at every row of ``X`` (k, nx), or (k, nx + nr)
+        points (xhat, r) of a tracking design, in one C call.
 
         Returns ``(U (k, nu), status (k,) int, region (k,) int)``; U is NaN where not ok.
         """
-        Xc = np.ascontiguousarray(as_matrix(X, "X", (None, self.nx)), dtype=self.dtype)
+        Xc = np.ascontiguousarray(as_matrix(X, "X", (None, self.nx + self.nr)),
+                                  dtype=self.dtype)
         k = Xc.shape[0]
         U = np.full((k, self.nu), np.nan, dtype=self.dtype)
         status = np.zeros(k, dtype=np.intc)

@@ -1,7 +1,7 @@
 """Measure exported firmware: flash, RAM, instructions or cycles per step, host time per step.
 
 Used by ``tubempc codegen --report`` and ``benchmarks/embedded.py``. Each report states the
-design family (tube or scheduled) and the regions per stage; every number says what it is:
+design family (offline-tube, scheduled-tube or tracking-tube) and the regions per stage; every number says what it is:
 QEMU counts *instructions* (SysTick under ``-icount``; QEMU does not model cycles), simavr
 counts exact ATmega328P *cycles*, the host benchmark measures wall-clock nanoseconds.
 """
@@ -17,7 +17,12 @@ import numpy as np
 
 from tubempc.codegen.build import AVR_HZ, build, missing_tools, run_loop, sizes
 from tubempc.codegen.emit import LoopScenario
-from tubempc.codegen.tables import SCHEDULED_FAMILY, CodegenError, FirmwareTables
+from tubempc.codegen.tables import (
+    SCHEDULED_FAMILY,
+    TRACKING_FAMILY,
+    CodegenError,
+    FirmwareTables,
+)
 
 __all__ = ["TargetReport", "measure_target", "host_ns_per_step", "default_scenario",
            "format_report"]
@@ -41,7 +46,7 @@ class TargetReport:
     matches_host: bool | None = None
     steps: int | None = None
     statuses: dict[str, int] | None = None
-    family: str | None = None  # the design's kind: "offline-tube" or "scheduled-tube"
+    family: str | None = None  # the design's kind: offline-, scheduled- or tracking-tube
     regions_per_stage: tuple[int, ...] | None = None
 
     def to_dict(self) -> dict[str, Any]:
@@ -59,8 +64,27 @@ def default_scenario(design: Any, steps: int = 200, seed: int = 12345) -> LoopSc
         return LoopScenario(xhat0=x, x0=x, steps=steps, seed=seed)
     sol = design.stages[0].law.solution
     V = np.vstack([np.asarray(r.vertices) for r in sol.regions])
+    if getattr(design, "kind", "") == TRACKING_FAMILY:
+        return _tracking_scenario(design, V, steps, seed)
     x = tuple(float(v) for v in V.mean(axis=0))
     return LoopScenario(xhat0=x, x0=x, steps=steps, seed=seed)
+
+
+def _tracking_scenario(design: Any, V: np.ndarray, steps: int, seed: int) -> LoopScenario:
+    """Tracking family: the start is the x-part of the mean of the stage-1 law's vertices in
+    (xhat, r) (the feasible set does not depend on r, so any reference of the range may go
+    with it); the reference jumps every steps // (2 + range vertices) steps through the
+    middle of the range, each vertex of the range (the far ends, usually unreachable on
+    purpose: the loop must go to the closest admissible steady state) and the middle again."""
+    nx = design.system.nx
+    x = tuple(float(v) for v in V[:, :nx].mean(axis=0))
+    corners = np.asarray(design.reference_range.vertices, dtype=float)
+    mid = corners.mean(axis=0)
+    levels = (mid, *corners, mid)
+    period = max(1, steps // len(levels))
+    return LoopScenario(xhat0=x, x0=x, steps=steps, seed=seed,
+                        reference=tuple(tuple(float(v) for v in lv) for lv in levels),
+                        reference_period=period)
 
 
 def host_ns_per_step(outdir: str | Path) -> float:

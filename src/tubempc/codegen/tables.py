@@ -16,6 +16,13 @@ per stage) and the scheduled family (``scheduled-tube``, docs/theory.md "Schedul
 law kappa_i gives u directly, the observer gains L_j are per vertex). A scheduled law is stored
 as z = (0, u) with K_i = 0, so the composed law of :mod:`tubempc.codegen.compact`,
 F = G_u + K_i (I - G_x), is G_u exactly and both families share one table format.
+
+The tracking family (``tracking-tube``, docs/theory.md "Tracking", Limon et al. 2008, 2010)
+has laws in the parameter p = (xhat, r) of dimension ``n_param = nx + nr``: the tree, the
+region rows and the gains act on p, the law gives (xbar_0, ubar_0, theta) of which the
+firmware keeps (xbar_0, ubar_0), and the reference range (normalised rows ``ref_A r <=
+ref_b``) is a table so the firmware can refuse a reference outside it as the Python
+controller does. For the other families ``n_param = nx`` and ``nr = 0``.
 """
 
 from __future__ import annotations
@@ -34,12 +41,14 @@ from tubempc.tolerances import (
 )
 
 __all__ = ["CodegenError", "FirmwareTables", "firmware_tables", "region_tolerance",
-           "PRECISIONS", "SCHEDULED_FAMILY"]
+           "PRECISIONS", "SCHEDULED_FAMILY", "TRACKING_FAMILY"]
 
 #: Supported working precisions of the generated C.
 PRECISIONS = ("float32", "float64")
 #: The design kind of the scheduled family (tubempc.scheduled.design.KIND_SCHEDULED).
 SCHEDULED_FAMILY = "scheduled-tube"
+#: The design kind of the tracking family (tubempc.tracking.design.KIND_TRACKING).
+TRACKING_FAMILY = "tracking-tube"
 
 
 
@@ -90,7 +99,17 @@ class FirmwareTables:
     simplex_tol32: float
     regions_per_stage: tuple[int, ...]
     region_stage: np.ndarray  # (regions,) 0-based stage of each region
-    family: str = "offline-tube"  # the design's kind: "offline-tube" or "scheduled-tube"
+    family: str = "offline-tube"  # the design's kind: offline-, scheduled- or tracking-tube
+    n_param: int = 0  # dimension of the law's parameter: nx, or nx + nr (tracking); 0: nx
+    nr: int = 0  # references (tracking family), else 0
+    ref_A: np.ndarray | None = None  # (rows, nr) normalised rows of the reference range
+    ref_b: np.ndarray | None = None  # (rows,)
+    ref_default: np.ndarray | None = None  # (nr,) the reference tmpc_init sets
+
+    @property
+    def np_(self) -> int:
+        """The law's parameter dimension (nx, or nx + nr in the tracking family)."""
+        return self.n_param or self.nx
 
     @property
     def n_nodes(self) -> int:
@@ -138,7 +157,10 @@ def firmware_tables(design: Any) -> FirmwareTables:
     sysm = design.system
     family = str(getattr(design, "kind", "offline-tube"))
     scheduled = family == SCHEDULED_FAMILY
+    tracking = family == TRACKING_FAMILY
     nx, nu, ny, nv = sysm.nx, sysm.nu, sysm.ny, sysm.n_vertices
+    nr = int(design.n_reference) if tracking else 0
+    npar = nx + nr  # the law's parameter: xhat, or (xhat, r) in the tracking family
     stages = tuple(design.stages)
     if not stages:
         raise CodegenError("the design has no stages")
@@ -158,7 +180,7 @@ def firmware_tables(design: Any) -> FirmwareTables:
                                f"got {ch.shape}")
         # Re-code children with global node and leaf numbers.
         children.append(np.where(ch >= 0, ch + node0, ch - leaf0))
-        normals.append(np.asarray(tree.normals, dtype=float).reshape(-1, nx))
+        normals.append(np.asarray(tree.normals, dtype=float).reshape(-1, npar))
         offsets.append(np.asarray(tree.offsets, dtype=float).reshape(-1))
         for leaf in tree.leaf_regions:
             leaf_items.extend(int(r) + reg0 for r in np.asarray(leaf).reshape(-1))
@@ -171,11 +193,20 @@ def firmware_tables(design: Any) -> FirmwareTables:
                         f"stage {i} region {r}: a scheduled law must give u, gain of shape "
                         f"({nu}, {nx}) and offset ({nu},); got {G.shape} and {g.shape}")
                 G, g = np.vstack([np.zeros((nx, nx)), G]), np.concatenate([np.zeros(nx), g])
-            if G.shape != (nx + nu, nx) or g.shape != (nx + nu,):
+            if tracking:  # (xbar_0, ubar_0, theta): theta is not needed on-line
+                n_theta = int(design.steady.n_theta)
+                if G.shape != (nx + nu + n_theta, npar) or g.shape != (nx + nu + n_theta,):
+                    raise CodegenError(
+                        f"stage {i} region {r}: a tracking law must give (xbar_0, ubar_0, "
+                        f"theta), gain of shape ({nx + nu + n_theta}, {npar}) and offset "
+                        f"({nx + nu + n_theta},); got {G.shape} and {g.shape}")
+                G, g = G[:nx + nu], g[:nx + nu]
+            if G.shape != (nx + nu, npar) or g.shape != (nx + nu,):
                 raise CodegenError(
                     f"stage {i} region {r}: the law must give (xbar_0, ubar_0), gain of shape "
-                    f"({nx + nu}, {nx}) and offset ({nx + nu},); got {G.shape} and {g.shape}")
-            H, h = np.asarray(reg.H, float).reshape(-1, nx), np.asarray(reg.h, float)
+                    f"({nx + nu}, {npar}) and offset ({nx + nu},); got {G.shape} and "
+                    f"{g.shape}")
+            H, h = np.asarray(reg.H, float).reshape(-1, npar), np.asarray(reg.h, float)
             row_H.append(H)
             row_h.append(h.reshape(-1))
             row_start.append(row_start[-1] + H.shape[0])
@@ -200,8 +231,8 @@ def firmware_tables(design: Any) -> FirmwareTables:
         node_children=_ro(np.vstack(children), np.int64),
         leaf_start=_ro(leaf_start, np.int64), leaf_items=_ro(leaf_items, np.int64),
         row_start=_ro(row_start, np.int64),
-        row_H=_ro(np.vstack(row_H) if row_H else np.zeros((0, nx))), row_h=_ro(all_h),
-        gain=_ro(np.stack(gains) if gains else np.zeros((0, nx + nu, nx))),
+        row_H=_ro(np.vstack(row_H) if row_H else np.zeros((0, npar))), row_h=_ro(all_h),
+        gain=_ro(np.stack(gains) if gains else np.zeros((0, nx + nu, npar))),
         offset=_ro(np.stack(offs) if offs else np.zeros((0, nx + nu))),
         # float64 mirrors the Python evaluator exactly; a single tolerance for all stages is
         # the largest (they differ only if the stage problems have different scales).
@@ -212,9 +243,21 @@ def firmware_tables(design: Any) -> FirmwareTables:
         simplex_tol64=SIMPLEX_TOL, simplex_tol32=CODEGEN_FLOAT32_SIMPLEX_TOL,
         regions_per_stage=tuple(n_regions),
         region_stage=_ro(np.repeat(np.arange(len(stages)), n_regions), np.int64),
-        family=family)
+        family=family, n_param=npar, nr=nr, **_reference_tables(design, tracking))
     _check_consistency(tables)
     return tables
+
+
+def _reference_tables(design: Any, tracking: bool) -> dict[str, Any]:
+    """The reference range's normalised rows (the controller's range check) and the reference
+    ``tmpc_init`` starts with: the mean of the range's vertices (inside it, the range being
+    convex)."""
+    if not tracking:
+        return {}
+    A, b = design.reference_range.normalised
+    mid = np.asarray(design.reference_range.vertices, dtype=float).mean(axis=0)
+    return {"ref_A": _ro(np.asarray(A, float)), "ref_b": _ro(np.asarray(b, float)),
+            "ref_default": _ro(mid.reshape(-1))}
 
 
 def _check_consistency(t: FirmwareTables) -> None:
