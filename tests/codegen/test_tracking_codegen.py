@@ -4,8 +4,9 @@ Two designs: case 1.1 tracking (reference on x1 over [-30, 3], 5 stages, ~1450 r
 (xhat, r)), saved and read back through :func:`tubempc.load_design` as the command line does,
 and a design that is not in the repository: a damped oscillator with an uncertain coupling
 entry and ONE measured output (the tracked output is y), 3 stages. Case 1.1 does not fit the
-ATmega328P (measured and stated by a strict xfail); the simavr run uses the oscillator. The host build is called
-through ctypes; the embedded runs skip, naming `make toolchains`, where a toolchain is missing.
+ATmega328P (measured and stated by a strict xfail); the simavr run uses a third, smaller
+design not in the repository (:func:`small_tracking`). The host build is called through
+ctypes; the embedded runs skip, naming `make toolchains`, where a toolchain is missing.
 
 Comparison rule: one step from the same state (the C state is set to the Python controller's
 before every step: the controller's own dynamics with y given are not stable, so free-running

@@ -1,7 +1,8 @@
 """Measure exported firmware: flash, RAM, instructions or cycles per step, host time per step.
 
 Used by ``tubempc codegen --report`` and ``benchmarks/embedded.py``. Each report states the
-design family (offline-tube, scheduled-tube or tracking-tube) and the regions per stage; every number says what it is:
+design family (offline-, scheduled- or tracking-tube) and the regions per stage; every number
+says what it is:
 QEMU counts *instructions* (SysTick under ``-icount``; QEMU does not model cycles), simavr
 counts exact ATmega328P *cycles*, the host benchmark measures wall-clock nanoseconds.
 """
