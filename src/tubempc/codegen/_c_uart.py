@@ -62,7 +62,7 @@ static void hil_tx(uint8_t b) { UART0_DATA = b; }
 #define HIL_NACK_LENGTH 0x11u
 #define HIL_NACK_SEQUENCE 0x12u
 #define HIL_LEN_INIT (4u * TMPC_NX)
-#define HIL_LEN_STEP (4u * (TMPC_NY + TMPC_NV))
+#define HIL_LEN_STEP (4u * (TMPC_NY + TMPC_NV + TMPC_NR)) /* tracking: r after lam */
 #define HIL_LEN_REPLY (16u + 4u * (TMPC_NU + TMPC_NX))
 #define HIL_MAXLEN (HIL_LEN_INIT > HIL_LEN_STEP ? HIL_LEN_INIT : HIL_LEN_STEP)
 
@@ -226,6 +226,10 @@ int main(void)
             }
             memcpy(y, hil_buf, sizeof y);
             memcpy(lam, &hil_buf[sizeof y], sizeof lam);
+#if TMPC_NR > 0
+            /* tracking: the frame's (CRC-checked) reference; tmpc_step checks its range */
+            memcpy(hil_st.ref, &hil_buf[sizeof y + sizeof lam], sizeof hil_st.ref);
+#endif
             i = hil_st.stage;
             plat_mark_start();
             len = (unsigned)tmpc_step(&hil_st, y, lam, u);

@@ -1,5 +1,7 @@
 """``tubempc hil --case case-3.1 --target cortex-m4 --out DIR``: arguments and implementation;
-``tubempc hil --design DESIGN.json`` runs a scheduled design against its LPV plant instead.
+``tubempc hil --design DESIGN.json`` runs a scheduled or tracking design against its LPV plant
+instead (a tracking design with ``--reference=LEVELS`` and ``--reference-period``, or the
+design's default jump sequence).
 
 :mod:`tubempc.cli` registers it with ``add_parser(sub)`` and dispatches the
 ``hil`` command to :func:`run` (through :func:`tubempc.exitcodes.run_command`).
@@ -44,9 +46,18 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--stall-timeout", type=float, default=10.0, metavar="SECONDS",
                    help="stop the emulator after this long without a valid reply (default 10)")
     p.add_argument("--design", type=Path, default=None, metavar="DESIGN",
-                   help="a scheduled-tube design file: run its firmware against the design's "
-                        "LPV plant and check the family's theorem at every sample (replaces "
-                        "--case; see tubempc.hil.scheduled)")
+                   help="a scheduled-tube or tracking-tube design file: run its firmware "
+                        "against the design's LPV plant and check the family's theorem at "
+                        "every sample (replaces --case; see tubempc.hil.scheduled and "
+                        "tubempc.hil.tracking)")
+    p.add_argument("--reference", default=None, metavar="LEVELS",
+                   help="with a tracking --design: reference levels, ';' between levels and "
+                        "',' between the components of one, e.g. --reference=-10,3,-25,0 "
+                        "(one tracked output) or --reference='1,2;3,4'; each held for "
+                        "--reference-period samples, the last to the end. Default: the "
+                        "range's middle, its vertices, the middle again")
+    p.add_argument("--reference-period", type=int, default=None, metavar="SAMPLES",
+                   help="samples per reference level (default: steps / number of levels)")
     p.add_argument("--seed", type=int, default=0,
                    help="with --design: seed of the weights, noise and initial error")
     p.add_argument("--json", action="store_true", help="print summary.json")
@@ -86,9 +97,21 @@ def _run_design(args: argparse.Namespace) -> int:
     from tubempc.hil.scheduled import run_hil_scheduled
 
     design = load_any_design(args.design)
-    res = run_hil_scheduled(design, args.target, args.out,
-                            steps=100 if args.steps is None else args.steps, seed=args.seed,
-                            stall_timeout=args.stall_timeout)
+    steps = 100 if args.steps is None else args.steps
+    if getattr(design, "kind", None) == "tracking-tube":
+        from tubempc.hil.tracking import run_hil_tracking
+
+        res = run_hil_tracking(design, args.target, args.out, steps=steps, seed=args.seed,
+                               reference=_reference(args, design, steps),
+                               stall_timeout=args.stall_timeout)
+    else:
+        if getattr(args, "reference", None) is not None:
+            from tubempc.errors import DimensionError
+
+            raise DimensionError("--reference needs a tracking-tube design; "
+                                 f"{args.design} is of kind {design.kind!r}")
+        res = run_hil_scheduled(design, args.target, args.out, steps=steps, seed=args.seed,
+                                stall_timeout=args.stall_timeout)
     s = res.summary
     if args.json:
         from tubempc._json import dumps
@@ -102,3 +125,32 @@ def _run_design(args: argparse.Namespace) -> int:
               f"(xhat), statuses {s['statuses']}; written to {args.out}")
     ok = s["within_tolerance"] and s["theorem_violations"] == 0
     return EXIT_OK if ok else EXIT_VIOLATION
+
+
+def _reference(args: argparse.Namespace, design: Any, steps: int) -> Any:
+    """The (steps, nr) reference of ``--reference``/``--reference-period`` (None: default)."""
+    import numpy as np
+
+    from tubempc.errors import DimensionError
+
+    if args.reference is None:
+        if args.reference_period is not None:
+            raise DimensionError("--reference-period needs --reference")
+        return None
+    nr = design.n_reference
+    try:
+        levels = [[float(v) for v in level.split(",")] for level in
+                  str(args.reference).split(";") if level.strip()]
+    except ValueError as exc:
+        raise DimensionError(f"--reference must be numbers, ',' within a level and ';' "
+                             f"between levels; got {args.reference!r}") from exc
+    if nr == 1 and len(levels) == 1 and len(levels[0]) > 1:
+        levels = [[v] for v in levels[0]]  # one tracked output: -10,3,-25,0 are levels
+    if not levels or any(len(lv) != nr for lv in levels):
+        raise DimensionError(f"--reference levels must have {nr} component(s) each; got "
+                             f"{args.reference!r}")
+    period = args.reference_period or max(1, steps // len(levels))
+    if period < 1:
+        raise DimensionError(f"--reference-period must be >= 1; got {period}")
+    L = np.array(levels, dtype=float)
+    return L[np.minimum(np.arange(steps) // period, len(levels) - 1)]

@@ -422,7 +422,8 @@ class Link:
         self.seq = (self.seq + 1) % 256
         return self._exchange(lambda s: self.layout.init_frame(s, xhat0))
 
-    def step(self, y: Any, lam: Any) -> Reply:
-        """One sample: the firmware's acknowledged reply (retransmitting as needed)."""
+    def step(self, y: Any, lam: Any, r: Any = None) -> Reply:
+        """One sample: the firmware's acknowledged reply (retransmitting as needed); ``r``
+        the reference of a tracking design (``layout.nr > 0``), sent inside the frame."""
         self.seq = (self.seq + 1) % 256
-        return self._exchange(lambda s: self.layout.step_frame(s, y, lam))
+        return self._exchange(lambda s: self.layout.step_frame(s, y, lam, r))

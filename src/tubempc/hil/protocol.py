@@ -8,6 +8,10 @@ Every frame, in either direction, is::
 byte, and the CRC is CRC-16/CCITT-FALSE (polynomial 0x1021, initial value 0xFFFF, no
 reflection, no final XOR; check value 0x29B1 for ``b"123456789"``) over ``LEN SEQ TYPE
 PAYLOAD``, sent big-endian. Numbers in payloads are little-endian (float32 and uint32).
+A STEP payload is ``y, lam`` (float32), followed for a tracking design (``Layout.nr > 0``,
+issue 17) by the reference ``r`` (nr float32): the reference is inside the payload, so the
+CRC covers it like every other field, and a frame whose reference was corrupted is rejected
+(NACK_CRC) before the firmware uses it.
 A CRC-16 detects every error of one or two bits and every burst of up to 16 bits in frames
 this short (Koopman & Chakravarty 2004, "Cyclic redundancy code (CRC) polynomial selection for
 embedded networks"). See docs/hil.md for the message types and the sequence rules.
@@ -29,7 +33,7 @@ __all__ = ["START", "T_INIT", "T_STEP", "T_ACK", "T_NACK", "NACK_CRC", "NACK_LEN
 
 START = 0xA5
 #: Requests (host -> firmware).
-T_INIT, T_STEP = 0x49, 0x53  # 'I': payload xhat0; 'S': payload y, lam
+T_INIT, T_STEP = 0x49, 0x53  # 'I': payload xhat0; 'S': payload y, lam (and r: tracking)
 #: Replies (firmware -> host).
 T_ACK, T_NACK = 0x41, 0x4E  # 'A', 'N'
 #: Status byte of a NACK: why the request was rejected (estimate and stage unchanged).
@@ -175,18 +179,23 @@ class Reply:
 @dataclass(frozen=True)
 class Layout:
     """Payload sizes and codecs for a controller of ``nx`` states, ``nu`` inputs, ``ny``
-    outputs and ``nv`` vertices (all float32 on the wire)."""
+    outputs and ``nv`` vertices (all float32 on the wire), and ``nr`` references (tracking
+    designs; 0 for the other families, whose STEP frames are unchanged)."""
 
     nx: int
     nu: int
     ny: int
     nv: int
+    nr: int = 0
 
     def __post_init__(self) -> None:
         for name in ("nx", "nu", "ny", "nv"):
             v = getattr(self, name)
             if not (isinstance(v, (int, np.integer)) and 1 <= int(v) <= 16):
                 raise DimensionError(f"{name} must be an integer in 1..16; got {v!r}")
+        if not (isinstance(self.nr, (int, np.integer)) and not isinstance(self.nr, bool)
+                and 0 <= int(self.nr) <= 16):
+            raise DimensionError(f"nr must be an integer in 0..16; got {self.nr!r}")
 
     @property
     def init_len(self) -> int:
@@ -194,7 +203,7 @@ class Layout:
 
     @property
     def step_len(self) -> int:
-        return 4 * (self.ny + self.nv)
+        return 4 * (self.ny + self.nv + self.nr)
 
     @property
     def reply_len(self) -> int:
@@ -216,16 +225,28 @@ class Layout:
     def init_frame(self, seq: int, xhat0: object) -> bytes:
         return encode_frame(seq, T_INIT, self._f32(xhat0, "xhat0", self.nx))
 
-    def step_frame(self, seq: int, y: object, lam: object) -> bytes:
+    def step_frame(self, seq: int, y: object, lam: object, r: object = None) -> bytes:
+        """A STEP frame; ``r`` (shape ``(nr,)``) is required exactly when ``nr > 0``."""
+        if (r is None) != (self.nr == 0):
+            raise DimensionError(f"r must be given with shape ({self.nr},) for a tracking "
+                                 f"layout and omitted otherwise (nr = {self.nr}); got "
+                                 f"{'none' if r is None else np.shape(r)}")
+        ref = b"" if r is None else self._f32(r, "r", self.nr)
         return encode_frame(seq, T_STEP, self._f32(y, "y", self.ny)
-                            + self._f32(lam, "lam", self.nv))
+                            + self._f32(lam, "lam", self.nv) + ref)
 
     def decode_step(self, payload: bytes) -> tuple[np.ndarray, np.ndarray]:
-        """(y, lam) of a STEP payload."""
+        """(y, lam) of a STEP payload (see :meth:`decode_reference` for r)."""
         if len(payload) != self.step_len:
             raise DimensionError(f"a STEP payload has {self.step_len} bytes; got {len(payload)}")
         v = np.frombuffer(payload, dtype="<f4").astype(float)
-        return v[:self.ny], v[self.ny:]
+        return v[:self.ny], v[self.ny:self.ny + self.nv]
+
+    def decode_reference(self, payload: bytes) -> np.ndarray:
+        """r of a STEP payload of a tracking layout (empty for nr = 0)."""
+        if len(payload) != self.step_len:
+            raise DimensionError(f"a STEP payload has {self.step_len} bytes; got {len(payload)}")
+        return np.frombuffer(payload, dtype="<f4").astype(float)[self.ny + self.nv:]
 
     def reply_payload(self, status: int, stage: int, echo: int, n_steps: int, n_rejected: int,
                       ticks: int, u: object, xhat: object) -> bytes:

@@ -1,0 +1,174 @@
+"""HIL of the tracking family (issue 17): the firmware in QEMU (mps2-an386) or simavr
+(ATmega328P) against the design's LPV plant under reference jumps, the reference inside the
+CRC-covered STEP frame, the family's theorem checked at every sample.
+
+Designs: case 1.1 tracking (read back through tubempc.load_design; its firmware is too large
+for the ATmega328P, so it runs on the Cortex-M4) and a small design not in the repository
+(repeated from tests/codegen/test_tracking_codegen.py: tests/ is not a package), which fits
+the ATmega328P. Skipped, naming `make toolchains`, where an emulator or compiler is missing.
+"""
+
+from __future__ import annotations
+
+import json
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from tubempc.errors import DimensionError
+from tubempc.hil import missing_tools
+from tubempc.hil.protocol import T_STEP, Layout, crc16_ccitt_false
+from tubempc.tolerances import HIL_TRAJECTORY_TOL
+
+pytestmark = pytest.mark.embedded
+
+
+def small_tracking():
+    """x+ = [[0.6, 0.3], [-0.1 + d, 0.8]] x + [0; 1] u + w, d in {-0.02, 0.02}, y = x1 + v,
+    references in [-2, 2], 2 stages, horizon 2."""
+    from scipy.signal import place_poles
+
+    from tubempc.sets import Polytope
+    from tubempc.synthesis import dlqr
+    from tubempc.systems import LPVSystem
+    from tubempc.tracking import TrackingTubeMPC
+    from tubempc.tubes import design_tubes
+
+    A = [np.array([[0.6, 0.3], [-0.1 + d, 0.8]]) for d in (-0.02, 0.02)]
+    s = LPVSystem(A, np.array([[0.0], [1.0]]), [np.array([[1.0, 0.0]])] * 2,
+                  X=Polytope.box([-5.0, -5.0], [5.0, 5.0]), U=Polytope.box([-4.0], [4.0]),
+                  W=Polytope.box([-0.01, -0.01], [0.01, 0.01]), V=Polytope.box([-0.01], [0.01]))
+    K = -np.asarray(dlqr(s.A_nominal, s.B_nominal, np.eye(2), np.array([[1.0]]))[0])
+    L = place_poles(s.A_nominal.T, s.C_nominal.T, [0.2, 0.3]).gain_matrix.T
+    tubes = design_tubes(s, np.eye(2), [[1.0]], 2, Polytope.box([-0.05, -0.05], [0.05, 0.05]),
+                         observer_gains=[0.7 * L, L], feedback_gains=K.reshape(1, 2),
+                         region_sizes=[0.5] * 2, horizon=2)
+    return TrackingTubeMPC.design(s, np.eye(2), [[1.0]],
+                                  reference_range=Polytope.box([-2.0], [2.0]),
+                                  offset_weight=[[5.0]], tubes=tubes, horizon=2)
+
+
+def _needs(target):
+    missing = missing_tools(target)
+    if missing:
+        pytest.skip(f"HIL toolchain missing ({', '.join(missing)}): run `make toolchains`")
+
+
+@pytest.fixture(scope="module")
+def case11_path(tmp_path_factory):
+    from tubempc.cases.case_1_1_tracking import build
+
+    return build().save(tmp_path_factory.mktemp("track11") / "design.json")
+
+
+def test_step_frames_carry_the_reference_under_the_crc():
+    lay = Layout(2, 1, 2, 2, nr=1)
+    assert lay.step_len == 4 * (2 + 2 + 1)
+    f = lay.step_frame(7, [0.5, -1.0], [0.25, 0.75], [-13.5])
+    payload = f[4:-2]
+    np.testing.assert_array_equal(lay.decode_reference(payload), [-13.5])
+    y, lam = lay.decode_step(payload)
+    np.testing.assert_array_equal(y, [0.5, -1.0])
+    np.testing.assert_array_equal(lam, [0.25, 0.75])
+    # every single-bit error in the reference field is caught by the CRC
+    parser = lay.request_parser()
+    for bit in range(32):
+        bad = bytearray(f)
+        bad[4 + 16 + bit // 8] ^= 1 << (bit % 8)
+        assert parser.feed(bytes(bad)) == []
+    assert parser.bad_crc == 32
+    assert parser.feed(f)[0].ftype == T_STEP
+    assert crc16_ccitt_false(f[1:-2]) == (f[-2] << 8 | f[-1])
+    with pytest.raises(DimensionError, match="r must be given"):
+        lay.step_frame(1, [0.0, 0.0], [0.5, 0.5])
+    with pytest.raises(DimensionError, match="r must be given"):
+        Layout(2, 1, 2, 2).step_frame(1, [0.0, 0.0], [0.5, 0.5], [1.0])
+    with pytest.raises(DimensionError, match="nr must be"):
+        Layout(2, 1, 2, 2, nr=-1)
+
+
+def test_case_1_1_tracking_in_the_loop_has_no_theorem_violation(case11_path, tmp_path,
+                                                                capsys):
+    """`tubempc hil --design TRACKING.json --reference=-10,3,-25,0` on QEMU: reference jumps
+    (3 is unreachable), zero theorem violations, every status ok, the firmware's steps within
+    HIL_TRAJECTORY_TOL of TrackingController's."""
+    from tubempc.cli import main
+
+    _needs("cortex-m4")
+    out = tmp_path / "hil"
+    code = main(["hil", "--design", str(case11_path), "--target", "cortex-m4", "--out",
+                 str(out), "--steps", "80", "--reference=-10,3,-25,0", "--json"])
+    s = json.loads(capsys.readouterr().out)
+    print(f"case 1.1 tracking HIL: {s['theorem_violations']} violations, statuses "
+          f"{s['statuses']}, max deviation {s['max_deviation_u']:.1e} (u) / "
+          f"{s['max_deviation_xhat']:.1e} (xhat), instructions per step "
+          f"{s['instructions_per_step']['max']:.0f} (max)")
+    assert code == 0
+    assert s["family"] == "tracking-tube" and s["samples"] == 80
+    assert s["theorem_violations"] == 0 and s["statuses"] == ["ok"]
+    assert s["reference_levels"] == [[-25.0], [-10.0], [0.0], [3.0]]
+    assert s["max_deviation_u"] <= HIL_TRAJECTORY_TOL and s["within_tolerance"]
+    assert s["max_deviation_u"] > 0.0  # float32 firmware, float64 Python
+    lines = [json.loads(ln) for ln in (out / "hil-log.jsonl").read_text().splitlines()]
+    refs = [ln["r"][0] for ln in lines if ln.get("event") == "sample"]
+    assert refs[:20] == [-10.0] * 20 and refs[20:40] == [3.0] * 20 and refs[-1] == 0.0
+    assert (out / "hil-tracking.png").stat().st_size > 10_000
+
+
+def test_small_tracking_design_on_the_atmega328p_and_a_bad_reference(tmp_path):
+    """The system not in the repo on simavr with the default jumps (the range's ends are
+    unreachable); then a reference outside the range, sent in a valid frame, is answered
+    bad_input with the safe input and the estimate kept."""
+    from tubempc.hil.link import Emulator, Link
+    from tubempc.hil.tracking import run_hil_tracking
+
+    _needs("avr")
+    d = small_tracking()
+    res = run_hil_tracking(d, "avr", tmp_path / "hil", steps=60, seed=3)
+    s = res.summary
+    print(f"small tracking design on simavr: {s['theorem_violations']} violations, max "
+          f"deviation {s['max_deviation_u']:.1e}")
+    assert s["theorem_violations"] == 0 and s["statuses"] == ["ok"]
+    assert s["within_tolerance"]
+    assert {tuple(r) for r in s["reference_levels"]} == {(-2.0,), (0.0,), (2.0,)}
+    elf = res.files["elf"]
+    sys_ = d.system
+    with Emulator(elf, tmp_path / "probe.log", target="avr") as emu:
+        link = Link(emu.sock, Layout(sys_.nx, sys_.nu, sys_.ny, sys_.n_vertices, 1),
+                    emulator=emu)
+        link.init([0.1, -0.1])
+        ok = link.step([0.1], [0.5, 0.5], [1.0])
+        assert ok.status_name == "ok"
+        bad = link.step([0.1], [0.5, 0.5], [2.5])  # the range is [-2, 2]
+        assert bad.status_name == "bad_input" and bad.stage == ok.stage + 1
+        np.testing.assert_array_equal(bad.u, d.safe_input)
+        np.testing.assert_array_equal(bad.xhat, ok.xhat)
+        nan = link.step([0.1], [0.5, 0.5], [float("nan")])
+        assert nan.status_name == "bad_input"
+        again = link.step([0.1], [0.5, 0.5], [1.0])  # a good reference: stepping resumes
+        assert again.status_name == "ok" and again.stage == min(ok.stage + 1, d.n_stages)
+
+
+def test_bad_arguments_are_typed(tmp_path, case11_path):
+    from tubempc import load_design
+    from tubempc.hil.cli import _reference
+    from tubempc.hil.tracking import run_hil_tracking
+
+    d = load_design(case11_path)
+    with pytest.raises(DimensionError, match="tracking-tube"):
+        run_hil_tracking(SimpleNamespace(kind="offline-tube"), "cortex-m4", tmp_path)
+    _needs("cortex-m4")
+    with pytest.raises(DimensionError, match="reference range"):
+        run_hil_tracking(d, "cortex-m4", tmp_path, steps=5, reference=[[40.0]])
+    with pytest.raises(DimensionError, match="infeasible"):
+        run_hil_tracking(d, "cortex-m4", tmp_path, steps=5, xhat0=[-49.0, 40.0])
+    args = SimpleNamespace(reference="-10,x", reference_period=None)
+    with pytest.raises(DimensionError, match="--reference must be numbers"):
+        _reference(args, d, 10)
+    args = SimpleNamespace(reference="1,2;3,4", reference_period=None)
+    with pytest.raises(DimensionError, match="1 component"):
+        _reference(args, d, 10)
+    args = SimpleNamespace(reference="-10,3", reference_period=3)
+    R = _reference(args, d, 8)
+    np.testing.assert_array_equal(R[:, 0], [-10, -10, -10, 3, 3, 3, 3, 3])
