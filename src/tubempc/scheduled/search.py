@@ -217,6 +217,7 @@ class _Scored:
     tubes: list[Polytope] = field(default_factory=list)
     rci: Any = None
     valid: list[int] = field(default_factory=list)
+    refined: bool = False
 
 
 def _fail(s: _Scored, exc: Exception, condition: str | None = None) -> _Scored:
@@ -309,8 +310,9 @@ class _Scorer:
     def refine(self, out: _Scored) -> _Scored:
         """The transient length of ``out``: every valid M in turn, until D_1 stops growing by
         ``_TRANSIENT_GAIN`` (the merit may not fall)."""
-        if len(out.valid) > 1:
+        if len(out.valid) > 1 and not out.refined:
             self._evaluate(out, out.valid)
+        out.refined = True
         return out
 
     def _evaluate(self, out: _Scored, counts: list[int]) -> _Scored:
