@@ -155,6 +155,20 @@ def test_bad_arguments_are_typed_errors():
         LAYOUT.decode_step(b"123")
 
 
+def test_frames_of_the_other_families_are_unchanged_by_the_reference_field():
+    """nr = 0 (offline- and scheduled-tube) keeps the STEP frame of issue 8 byte for byte;
+    a tracking layout appends r (float32) inside the payload, so the CRC covers it."""
+    import struct
+
+    body = struct.pack("<5f", 0.5, 0.1, 0.2, 0.3, 0.4)
+    assert LAYOUT.step_frame(9, [0.5], [0.1, 0.2, 0.3, 0.4]) == encode_frame(9, T_STEP, body)
+    tracking = Layout(nx=2, nu=1, ny=1, nv=4, nr=1)
+    f = tracking.step_frame(9, [0.5], [0.1, 0.2, 0.3, 0.4], [70.0])
+    assert f == encode_frame(9, T_STEP, body + struct.pack("<f", 70.0))
+    assert tracking.step_len == LAYOUT.step_len + 4
+    assert LAYOUT.decode_reference(body).size == 0
+
+
 def test_nack_status_names():
     payload = LAYOUT.reply_payload(NACK_CRC, 1, 0, 0, 1, 0, [0.0], [0.0, 0.0])
     rep = LAYOUT.decode_reply(Frame(0, T_NACK, payload))
