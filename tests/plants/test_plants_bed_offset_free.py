@@ -5,12 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tubempc.errors import DimensionError
+from tubempc.errors import DimensionError, InfeasibleDesignError
 from tubempc.plants import bed_design_model
 from tubempc.plants.bed_offset_free import (
     design_offset_free_estimator,
     simulate_offset_free,
     stationary_offset_free,
+    transient_offset_free,
 )
 from tubempc.systems.parameters import ParameterBox
 from tubempc.tolerances import CERTIFICATE_MARGIN
@@ -75,3 +76,26 @@ def test_estimator_from_no_knowledge_is_certified_and_its_tubes_stay_large():
         design_offset_free_estimator(model, poles=(0.5, 1.2, 0.3))
     with pytest.raises(DimensionError, match="stages"):
         design_offset_free_estimator(model, stages=1)
+
+
+def test_transient_from_the_report_start_is_certified_and_run_on_the_twin(case_32):
+    """Case 3.2 from the report's start (estimate 67 C, dH unknown: dhat0 the centre of the d
+    range, true state + (0.3, 0.1)): the reachable error sets enter the stationary tubes (hand-
+    over certified by LP), the bound on |T - 70 C| from 30 min on is under 2 K, and loops on
+    the nonlinear twin hold every set at every sample (dH 0.8, 1.0, 1.2; inlet, noise at
+    their vertices)."""
+    model, st = case_32
+    tc = transient_offset_free(model, st, (0.0, -3.0), (0.3, 0.2),
+                               [(1.5, 4.0, 16.0), (2.0, 6.0, 22.0), (3.0, 8.0, 28.0)])
+    assert 0 < tc.steps < 90 and min(tc.handover_margins) >= CERTIFICATE_MARGIN
+    after_30 = max(tc.T_bound(k, st.setpoint_bound) for k in range(30, 91))
+    assert after_30 < 2.0
+    rng = np.random.default_rng(33)
+    for f_H in (0.8, 1.0, 1.2):
+        run = simulate_offset_free(model, st, (1.0, f_H), 90, rng, transient=tc,
+                                   initial_error=(0.3, 0.1))
+        assert run.violations == 0
+        assert np.abs(run.x[30:, 1]).max() <= after_30
+    # a start the level list cannot hold is refused, not run
+    with pytest.raises(InfeasibleDesignError, match="level"):
+        transient_offset_free(model, st, (0.0, -3.0), (0.3, 0.2), [(1.5, 4.0, 16.0)])

@@ -59,7 +59,8 @@ from tubempc.tubes._build import (
 __all__ = ["OffsetFreeEstimator", "augmented_model", "disturbance_range",
            "design_offset_free_estimator", "StationaryCheck", "stationary_check",
            "equilibrium_defect", "StationaryOffsetFree", "stationary_offset_free",
-           "OffsetFreeRun", "simulate_offset_free"]
+           "OffsetFreeRun", "simulate_offset_free", "TransientCertificate",
+           "transient_offset_free"]
 
 E_T = np.array([0.0, 1.0, 0.0])
 E_D = np.array([0.0, 0.0, 1.0])
@@ -316,6 +317,39 @@ def equilibrium_defect(model: BedDesignModel) -> tuple[np.ndarray, Any]:
     return E, d_of_theta
 
 
+_G_CACHE: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _g_bound(model: BedDesignModel, E: np.ndarray, d_of: Any, x_lb: np.ndarray,
+             x_ub: np.ndarray, u_half: float) -> tuple[np.ndarray, np.ndarray]:
+    """Proven box of g = Phi(x_s + x, u_s + u) - x_s - Abar x - Bbar u - E d(theta) over
+    x in [x_lb, x_ub], |u| <= u_half and the model's parameter box (memoised)."""
+    key = (tuple(np.r_[x_lb, x_ub, u_half]), model.A.tobytes(), model.box.lower.tobytes(),
+           model.box.upper.tobytes(), E.tobytes())
+    if key in _G_CACHE:
+        return _G_CACHE[key]
+    Ab, Bb = model.A.mean(axis=0), model.B.mean(axis=0)
+    c = bed_constants()
+    x_s, u_s = model.x_s, model.u_s
+
+    def g_fun(z: Any) -> list[Any]:
+        xM, xT, u, fk, fh = z
+        M1, T1 = bed_step_generic(c, fk, fh, xM + float(x_s[0]), xT + float(x_s[1]),
+                                  u + u_s, model.dt_s)
+        d = d_of(fk, fh)
+        return [M1 - float(x_s[0]) - (xM * float(Ab[0, 0]) + xT * float(Ab[0, 1])
+                                      + u * float(Bb[0, 0]) + d * float(E[0])),
+                T1 - float(x_s[1]) - (xM * float(Ab[1, 0]) + xT * float(Ab[1, 1])
+                                      + u * float(Bb[1, 0]) + d * float(E[1]))]
+
+    gr = prove_range(g_fun, np.r_[x_lb, -u_half, model.box.lower],
+                     np.r_[x_ub, u_half, model.box.upper], initial_splits=[2, 2, 2, 1, 1],
+                     rel_tol=0.03, abs_tol=1e-6)
+    out = (gr.lb - BED_TWIN_ROUNDING_ALLOWANCE, gr.ub + BED_TWIN_ROUNDING_ALLOWANCE)
+    _G_CACHE[key] = out
+    return out
+
+
 @dataclass(frozen=True)
 class StationaryOffsetFree:
     """The stationary stage of the offset-free design (E-disturbance model), certified.
@@ -326,6 +360,7 @@ class StationaryOffsetFree:
     d_range : proven range of d(theta); g_lb, g_ub : proven bound of g over the region.
     St : stationary estimation tube of (x_M, x_T, d) errors; Sb : stationary control tube of
         xi = xhat - a dhat.
+    c_M, x_region, u_region, noise_K, inlet_K, drift_K : the region and uncertainty it is for.
     setpoint_bound : guaranteed ultimate |T - 70 C| (K); margins : dict of the conditions
         (E2, C2 invariance; X-region, U-region: the region g was proven on holds the state
         and input; X-phys, U-phys: physical limits); ok : all margins > CERTIFICATE_MARGIN.
@@ -343,6 +378,12 @@ class StationaryOffsetFree:
     Sb: Polytope
     setpoint_bound: float
     margins: dict
+    c_M: float = 0.0
+    x_region: tuple[float, float] = (0.0, 0.0)
+    u_region: float = 0.0
+    noise_K: float = 0.0
+    inlet_K: float = 0.0
+    drift_K: float = 0.0
 
     @property
     def ok(self) -> bool:
@@ -353,7 +394,8 @@ class StationaryOffsetFree:
 def stationary_offset_free(model: BedDesignModel, *, poles: Any = (0.7, 0.75, 0.8),
                            K: Any = None, x_region: Any = (1.0, 1.5), u_region: float = 12.0,
                            noise_K: float = 0.1, inlet_K: float = 0.2,
-                           drift_K: float = 0.01) -> StationaryOffsetFree:
+                           drift_K: float = 0.01, handover_slack: float = 0.0
+                           ) -> StationaryOffsetFree:
     """Certify the stationary stage of the offset-free tube controller without the oracle.
 
     Plant, exactly: ``x+ = Abar x + Bbar (u + w) + E d(theta) + g(x, u + w, theta)`` with g
@@ -362,6 +404,8 @@ def stationary_offset_free(model: BedDesignModel, *, poles: Any = (0.7, 0.75, 0.
     ``(x_t, u_t) = (a, b) dhat`` (T_t = 0), control ``u = u_t + K (xhat - x_t)``; then
     ``xi = xhat - a dhat`` obeys ``xi+ = (Abar + Bbar K) xi + (L_x - a L_d)(x_T - xhat_T + v)``
     exactly, and ``x = xi + a d + [I, -a] zt``.  Returns every margin; ``ok`` when all hold.
+    ``handover_slack``: St_N and Sb_N are the RPI sets scaled by 1 + this (still RPI), room for
+    :func:`transient_offset_free` to hand over into.
     """
     Ab, Bb = model.A.mean(axis=0), model.B.mean(axis=0)
     if K is None:
@@ -385,35 +429,24 @@ def stationary_offset_free(model: BedDesignModel, *, poles: Any = (0.7, 0.75, 0.
     c_M = 0.5 * a[0] * (d_lo + d_hi)
     half_M = 0.5 * abs(a[0]) * (d_hi - d_lo)
     x_lb, x_ub = np.array([c_M - xr[0], -xr[1]]), np.array([c_M + xr[0], xr[1]])
-    c = bed_constants()
     x_s, u_s = model.x_s, model.u_s
-
-    def g_fun(z: Any) -> list[Any]:
-        xM, xT, u, fk, fh = z
-        M1, T1 = bed_step_generic(c, fk, fh, xM + float(x_s[0]), xT + float(x_s[1]),
-                                  u + u_s, model.dt_s)
-        d = d_of(fk, fh)
-        return [M1 - float(x_s[0]) - (xM * float(Ab[0, 0]) + xT * float(Ab[0, 1])
-                                      + u * float(Bb[0, 0]) + d * float(E[0])),
-                T1 - float(x_s[1]) - (xM * float(Ab[1, 0]) + xT * float(Ab[1, 1])
-                                      + u * float(Bb[1, 0]) + d * float(E[1]))]
-
-    gr = prove_range(g_fun, np.r_[x_lb, -u_region, model.box.lower],
-                     np.r_[x_ub, u_region, model.box.upper], initial_splits=[2, 2, 2, 1, 1],
-                     rel_tol=0.03, abs_tol=1e-6)
-    g_lb, g_ub = gr.lb - BED_TWIN_ROUNDING_ALLOWANCE, gr.ub + BED_TWIN_ROUNDING_ALLOWANCE
+    g_lb, g_ub = _g_bound(model, E, d_of, x_lb, x_ub, u_region)
     w_in = np.abs(Bb[:, 0]) * inlet_K
     Wa = Polytope.box(np.r_[g_lb - w_in, -drift_K], np.r_[g_ub + w_in, drift_K])
     V = Polytope.box([-noise_K], [noise_K])
     S = np.linalg.solve(np.kron(M, M) - np.eye(9), -np.eye(3).ravel()).reshape(3, 3)
     D3 = merge_directions(template_directions(3), lyapunov_directions(np.linalg.inv(S), 40))
     common = [(np.eye(3), Wa), (-L, V)]
-    St = template_polytope(D3, template_rpi([M], [], common, D3, np.zeros(len(D3)), "St_N"))
+    # Scaling an RPI set of a linear map about 0 by 1 + slack keeps it RPI (M (1+e) S + W ⊆
+    # (1+e)(M S + W) since 0 ∈ W), with margin ~ slack h_W: room for the transient's reachable
+    # sets, which converge to a template fixed point only from above, to hand over into.
+    St = template_polytope(D3, (1.0 + handover_slack)
+                           * template_rpi([M], [], common, D3, np.zeros(len(D3)), "St_N"))
     G = L[:2] - np.outer(a, L[2])  # (L_x - a L_d), (2, 1)
     D2 = template_directions(2)
     Acl = Ab + Bb @ K
     h_sb = template_rpi([Acl], [], [(G @ Ca, St), (G, V)], D2, np.zeros(len(D2)), "Sb_N")
-    Sb = template_polytope(D2, h_sb)
+    Sb = template_polytope(D2, (1.0 + handover_slack) * h_sb)
     P = np.hstack([np.eye(2), -a[:, None]])  # x - (xi + a d) = [I, -a] zt
     margins = {"E2": inclusion_margin(St, [(M, St)] + common),
                "C2": inclusion_margin(Sb, [(Acl, Sb), (G @ Ca, St), (G, V)])}
@@ -431,7 +464,10 @@ def stationary_offset_free(model: BedDesignModel, *, poles: Any = (0.7, 0.75, 0.
     margins["U-phys"] = float(min(p.inlet_max_K - u_s, u_s - p.ambient_K) - u_ext)
     return StationaryOffsetFree(E=E, L=L, K=K, a=a, b=b, d_range=(d_lo, d_hi), g_lb=g_lb,
                                 g_ub=g_ub, St=St, Sb=Sb,
-                                setpoint_bound=float(max(ext[2], ext[3])), margins=margins)
+                                setpoint_bound=float(max(ext[2], ext[3])), margins=margins,
+                                c_M=float(c_M), x_region=(float(xr[0]), float(xr[1])),
+                                u_region=float(u_region), noise_K=float(noise_K),
+                                inlet_K=float(inlet_K), drift_K=float(drift_K))
 
 
 @dataclass(frozen=True)
@@ -458,14 +494,17 @@ class OffsetFreeRun:
 
 def simulate_offset_free(model: BedDesignModel, st: StationaryOffsetFree, factors: Any,
                          steps: int, rng: np.random.Generator, *, noise_K: float = 0.1,
-                         inlet_K: float = 0.2, start_fraction: float = 0.5
-                         ) -> OffsetFreeRun:
+                         inlet_K: float = 0.2, start_fraction: float = 0.5,
+                         transient: Any = None, initial_error: Any = None) -> OffsetFreeRun:
     """Run the offset-free loop (observer, target, u = u_t + K xi) on the nonlinear twin.
 
     ``factors``: (steps, 2) rows (k_p, dH) per sample, or one (2,) row for constant ones.
     The start is a random vertex of ``start_fraction`` St_N (estimation error) and of
     ``start_fraction`` Sb_N (control error) about the true theta-equilibrium; inlet and noise
-    are drawn at the vertices of their bounds.
+    are drawn at the vertices of their bounds.  With ``transient`` (a TransientCertificate)
+    the loop starts instead at its estimate ``xhat0``, ``dhat0`` with the true state
+    ``xhat0 + initial_error``, and ``held`` checks its sets Z_k, Xi_k and T bounds until the
+    hand-over, the stationary ones after.
     """
     from tubempc.plants.fluidized_bed import FluidizedBedPlant
 
@@ -477,18 +516,24 @@ def simulate_offset_free(model: BedDesignModel, st: StationaryOffsetFree, factor
     _, d_of = equilibrium_defect(model)
     Ab, Bb = model.A.mean(axis=0), model.B.mean(axis=0)
     Aa = np.block([[Ab, st.E[:, None]], [np.zeros((1, 2)), np.ones((1, 1))]])
-    zt = start_fraction * st.St.vertices[rng.integers(len(st.St.vertices))]
-    xi = start_fraction * st.Sb.vertices[rng.integers(len(st.Sb.vertices))]
     d = np.array([float(d_of(fk, fh).mid) for fk, fh in f])
     x = np.empty((steps + 1, 2))
-    x[0] = xi + st.a * (d[0] - zt[2]) + zt[:2]
-    zhat = np.r_[x[0] - zt[:2], d[0] - zt[2]]
+    if transient is None:
+        zt = start_fraction * st.St.vertices[rng.integers(len(st.St.vertices))]
+        xi = start_fraction * st.Sb.vertices[rng.integers(len(st.Sb.vertices))]
+        x[0] = xi + st.a * (d[0] - zt[2]) + zt[:2]
+        zhat = np.r_[x[0] - zt[:2], d[0] - zt[2]]
+    else:
+        zhat = np.r_[transient.xhat0, transient.dhat0]
+        x[0] = zhat[:2] + np.asarray(initial_error, dtype=float).reshape(2)
     u, w, v = np.empty(steps), np.empty(steps), np.empty(steps)
     held = np.ones(steps + 1, dtype=bool)
     for k in range(steps + 1):
-        held[k] = (bool(np.r_[x[k], d[k]] - zhat in st.St)
-                   and bool(zhat[:2] - st.a * zhat[2] in st.Sb)
-                   and abs(x[k, 1]) <= st.setpoint_bound)
+        tr = transient is not None and k < transient.steps
+        Zk, Xk = (transient.Z[k], transient.Xi[k]) if tr else (st.St, st.Sb)
+        Tk = transient.T_bounds[k] if tr else st.setpoint_bound
+        held[k] = (bool(np.r_[x[k], d[k]] - zhat in Zk)
+                   and bool(zhat[:2] - st.a * zhat[2] in Xk) and abs(x[k, 1]) <= Tk)
         if k == steps:
             break
         v[k] = noise_K * rng.choice([-1.0, 1.0])
@@ -501,3 +546,113 @@ def simulate_offset_free(model: BedDesignModel, st: StationaryOffsetFree, factor
     for arr in (x, u, w, v, d, held):
         arr.setflags(write=False)
     return OffsetFreeRun(x=x, u=u, w=w, v=v, d=d, held=held)
+
+
+@dataclass(frozen=True)
+class TransientCertificate:
+    """The hand-over from a start with no knowledge of theta into the stationary tubes.
+
+    ``steps``: samples until the estimation and control error sets lie in St_N and Sb_N
+    (margins ``handover_margins``); ``max_abs_T``: a bound on |T - 70 C| over the transient;
+    ``levels``: the g-bound region used at each step (index into the level list); ``Z``,
+    ``Xi``: the certified error sets of samples 0..steps-1; ``T_bounds``: |T_k - 70 C| <= this.
+    """
+
+    steps: int
+    max_abs_T: float
+    handover_margins: tuple[float, float]
+    levels: tuple[int, ...]
+    Z: tuple[Polytope, ...] = ()
+    Xi: tuple[Polytope, ...] = ()
+    T_bounds: tuple[float, ...] = ()
+    xhat0: tuple[float, float] = (0.0, 0.0)
+    dhat0: float = 0.0
+
+    def T_bound(self, k: int, stationary: float) -> float:
+        """Guaranteed |T_k - 70 C| at sample k (the stationary bound from the hand-over on)."""
+        return self.T_bounds[k] if k < self.steps else stationary
+
+
+def transient_offset_free(model: BedDesignModel, st: StationaryOffsetFree, xhat0: Any,
+                          initial_error: Any, levels: Any, *, max_steps: int = 80
+                          ) -> TransientCertificate:
+    """Certify the transient of the linear offset-free law from ``xhat0`` (dhat0 the centre
+    of the d range; x0 - xhat0 in the box ``initial_error``; any theta in the box).
+
+    Reachable-set outer bounds, step by step: Z_{k+1} ⊇ (Aa - L Ca) Z_k + W_a(l_k) - L V,
+    Xi_{k+1} ⊇ (Abar + Bbar K) Xi_k + G (Ca Z_k + V) (template hand-over, inflated), where
+    W_a(l_k) uses the proven g bound of the smallest ``levels`` entry (x_M half-width about
+    c_M, x_T half-width, |u + w| half-width) holding the step's state and input ranges; until
+    Z_k ⊆ St_N and Xi_k ⊆ Sb_N (LP margins), after which the stationary certificate holds.
+    InfeasibleDesignError when a step leaves every level or the physical limits, or no
+    hand-over happens within ``max_steps``.
+    """
+    Ab, Bb = model.A.mean(axis=0), model.B.mean(axis=0)
+    E, d_of = equilibrium_defect(model)
+    Aa = np.block([[Ab, E[:, None]], [np.zeros((1, 2)), np.ones((1, 1))]])
+    Ca = np.array([[0.0, 1.0, 0.0]])
+    M = Aa - st.L @ Ca
+    G = st.L[:2] - np.outer(st.a, st.L[2])
+    Acl = Ab + Bb @ st.K
+    d_lo, d_hi = st.d_range
+    dhat0 = 0.5 * (d_lo + d_hi)
+    e0 = np.asarray(initial_error, dtype=float).reshape(2)
+    Z = Polytope.box(np.r_[-e0, d_lo - dhat0], np.r_[e0, d_hi - dhat0])
+    xi0 = np.asarray(xhat0, dtype=float).reshape(2) - st.a * dhat0
+    Xi = Polytope.box(xi0 - CERTIFICATE_MARGIN, xi0 + CERTIFICATE_MARGIN)
+    lv = [tuple(float(q) for q in row) for row in np.atleast_2d(levels)]
+    regions = [(st.x_region[0], st.x_region[1], st.u_region)] + sorted(lv)
+    V = Polytope.box([-st.noise_K], [st.noise_K])
+    w_in = np.abs(Bb[:, 0]) * st.inlet_K
+    D3 = st.St.A
+    D2 = st.Sb.A
+    P = np.hstack([np.eye(2), -st.a[:, None]])
+    dirs = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+    half_M = 0.5 * abs(st.a[0]) * (d_hi - d_lo)
+    p = DEFAULT_FLUIDIZED_BED
+    used, max_T, Zs, Xis, Tb = [], 0.0, [], [], []
+    for k in range(int(max_steps)):
+        m_z = inclusion_margin(st.St, Z)
+        m_x = inclusion_margin(st.Sb, Xi)
+        if m_z >= CERTIFICATE_MARGIN and m_x >= CERTIFICATE_MARGIN:
+            return TransientCertificate(steps=k, max_abs_T=max(max_T, st.setpoint_bound),
+                                        handover_margins=(m_z, m_x), levels=tuple(used),
+                                        Z=tuple(Zs), Xi=tuple(Xis), T_bounds=tuple(Tb),
+                                        xhat0=(float(xi0[0] + st.a[0] * dhat0),
+                                               float(xi0[1] + st.a[1] * dhat0)),
+                                        dhat0=float(dhat0))
+        Zs.append(Z)
+        Xis.append(Xi)
+        ext = Xi.support(dirs) + Z.support(dirs @ P)
+        ext[:2] += half_M  # x_M also ranges over a d about c_M
+        dt = float(np.max(Z.support(np.vstack([E_D, -E_D]))))
+        u_ext = (max(abs(st.b * d_lo), abs(st.b * d_hi)) + abs(st.b) * dt
+                 + float(np.max(Xi.support(np.vstack([st.K, -st.K])))) + st.inlet_K)
+        Tb.append(float(max(ext[2], ext[3])))
+        max_T = max(max_T, Tb[-1])
+        if (max_T > p.bed_safe_limit_K - model.x_s[1]
+                or u_ext > min(p.inlet_max_K - model.u_s, model.u_s - p.ambient_K)):
+            raise InfeasibleDesignError(f"offset-free transient: step {k} reaches the physical "
+                                        f"limits (|T| <= {max_T:.3g} K, |u| <= {u_ext:.3g} K)",
+                                        condition="X-phys", stage=k)
+        lvl = next((i for i, (rm, rt, ru) in enumerate(regions)
+                    if max(ext[0], ext[1]) <= rm and max(ext[2], ext[3]) <= rt and u_ext <= ru),
+                   None)
+        if lvl is None:
+            raise InfeasibleDesignError(
+                f"offset-free transient: step {k} needs |x_M - c_M| <= {max(ext[:2]):.3g}, "
+                f"|x_T| <= {max(ext[2:]):.3g}, |u| <= {u_ext:.3g}: outside every level",
+                condition="X-region", stage=k)
+        used.append(lvl)
+        rm, rt, ru = regions[lvl]
+        g_lb, g_ub = _g_bound(model, E, d_of, np.array([st.c_M - rm, -rt]),
+                              np.array([st.c_M + rm, rt]), ru)
+        Wa = Polytope.box(np.r_[g_lb - w_in, -st.drift_K], np.r_[g_ub + w_in, st.drift_K])
+        hz = template_handover([[(M, Z)]], [(np.eye(3), Wa), (-st.L, V)], D3)
+        hx = template_handover([[(Acl, Xi)]], [(G @ Ca, Z), (G, V)], D2)
+        # raised by 2 CERTIFICATE_MARGIN in every template row: each image lies strictly
+        # inside (the sets need not contain the origin, so no scaling about it)
+        Z = template_polytope(D3, hz + 2.0 * CERTIFICATE_MARGIN)
+        Xi = Polytope(D2, hx + 2.0 * CERTIFICATE_MARGIN)
+    raise InfeasibleDesignError(f"offset-free transient: no hand-over into St_N, Sb_N within "
+                                f"{max_steps} steps", condition="handover", stage=max_steps)
