@@ -252,7 +252,7 @@ def test_closed_loop_with_reference_jumps_matches_the_python_controller(designs,
                  + rng.dirichlet(np.ones(len(W))) @ W)
     print(f"{name} {precision}: max |du| {worst['u']:.2e}, max |dxhat| {worst['xhat']:.2e} "
           f"(tolerance {tol:.0e}), {n_bad} bad inputs, {n_vertex} vertex weights, "
-          f"{n_jump} reference levels")
+          f"{n_jump} reference segments")
     assert n_bad == 3 * 12 and n_vertex >= 3 * 20
     if precision == "float32":  # the C is float32, not a copy of the float64 Python
         assert worst["u"] > 0.0
