@@ -133,6 +133,17 @@ without state (`tmpc_step` is `tmpc_act` plus the stage schedule); `tmpc_law` ev
 kappa_i at a point."""
 
 
+_TRACKING_NOTE = """
+
+Tracking family (docs/theory.md, "Tracking"): the explicit law of each stage is a function of
+the point p = (xhat, r) (`TMPC_NP` = `TMPC_NX` + `TMPC_NR` values), r the reference of the
+tracked outputs. `tmpc_step_ref(&s, y, lam, r, u)` is the step with the reference as an input;
+a reference that is NaN/Inf or outside the design's reference range is `TMPC_BAD_INPUT` (the
+laws are solved only over the range; an unreachable reference inside it is fine: the loop goes
+to the closest admissible steady state). `tmpc_step(&s, y, lam, u)` uses the reference held in
+the state (`tmpc_set_reference(&s, r)`; `tmpc_init` sets the middle of the range)."""
+
+
 def readme_text(t: Any, c: Any, target: str, precision: str) -> str:
     real = "double" if precision == "float64" else "float"
     return f"""# tubempc firmware
@@ -144,7 +155,8 @@ Cortex-M, in PROGMEM on the ATmega328P).
 Controller (family {t.family}): {t.nx} states, {t.nu} input(s), {t.ny} output(s), {t.nv} vertices,
 {t.n_stages} stages, {t.n_regions} regions {list(t.regions_per_stage)}; table layout {c.layout!r}:
 {c.n_nodes} tree nodes (depth <= {c.max_depth}), {c.n_hyperplanes} hyperplanes, {len(c.law_f)}
-input laws.{_SCHEDULED_NOTE if t.family == "scheduled-tube" else ""}
+input laws.{_SCHEDULED_NOTE if t.family == "scheduled-tube" else ""}\
+{_TRACKING_NOTE if t.family == "tracking-tube" else ""}
 
 ## API (`tubempc.h`)
 
