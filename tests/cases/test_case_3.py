@@ -150,8 +150,9 @@ def test_reproduce_writes_figures_table_and_design(tmp_path):
     with open(tmp_path / "table-case-3.csv") as fh:
         reader = csv.DictReader(fh)
         rows = list(reader)
-        assert reader.fieldnames == ["case", "scenario", "max_abs_setpoint_error_K",
-                                     "min_constraint_margin", "violations"]
+        assert reader.fieldnames == ["case", "scenario", "parameter_information",
+                                     "max_abs_setpoint_error_K", "min_constraint_margin",
+                                     "violations"]
     assert {r["case"] for r in rows} >= {"3.1", "3.2", "3.3", "3.4"}
     summary = json.loads((tmp_path / "summary.json").read_text())
     bound = max(summary["setpoint_error_bound_K"], summary["setpoint_error_bound_inlet_2pct_K"])
@@ -161,6 +162,14 @@ def test_reproduce_writes_figures_table_and_design(tmp_path):
             assert int(r["violations"]) == 0, r
             assert float(r["max_abs_setpoint_error_K"]) <= bound, r
         assert float(r["min_constraint_margin"]) > 0.0, r
+    # without the oracle (theta estimated): zero violations, error within its own bound
+    est = [r for r in rows if r["parameter_information"] == "estimated"]
+    assert {r["case"] for r in est} == {"3.1", "3.2"} and len(est) == 6
+    for r in est:
+        assert int(r["violations"]) == 0, r
+        own = summary["setpoint_error_bound_estimated_K"][r["case"]]
+        assert own < 2.0 and float(r["max_abs_setpoint_error_K"]) <= own, r
+    assert all(r["parameter_information"] == "measured" for r in rows if r not in est)
     # the +-2 % noise run is outside the certified V and is reported, violations and all
     noisy = [r for r in rows if "2 %" in r["scenario"] and r["case"] == "3.3"]
     assert noisy and "not certified" in noisy[0]["scenario"]

@@ -57,7 +57,8 @@ from tubempc.tolerances import SUBSET_TOL
 __all__ = ["STEPS", "SETTLE_STEPS", "START", "INITIAL_ERROR", "Case3", "BedScenario", "build",
            "bed_plant", "run", "setpoint_bound", "reproduce", "CASES", "RunSummary",
            "summarise", "certified", "physical_margin", "residual_budget_margin",
-           "require_residual_budget"]
+           "require_residual_budget", "ESTIMATED", "estimated_designs", "estimated_rows",
+           "estimated_bound"]
 
 #: Closed-loop length: 90 samples of 60 s = 90 min (the thermal time constant is 24 min).
 STEPS = 90
@@ -208,6 +209,86 @@ class RunSummary:
     violations: int
     certified: bool
     max_abs_setpoint_error_whole_run_K: float
+    #: "measured": the feedforward design told the true theta; "estimated": the offset-free
+    #: design that estimates the equilibrium shift from the bed temperature alone.
+    parameter_information: str = "measured"
+
+
+#: The offset-free designs without the oracle (docs/theory.md, "Bed without the oracle"): case
+#: -> (factor box lower, upper, the region |x_M - c_M|, |x_T| their g bound is proven on, the
+#: varied factor's column, the g-bound levels of the certified transient from START or None).
+#: 3.2's transient is certified: its runs start at START like every other row. 3.1's is not
+#: (the reachable sets do not enter the stationary tubes within 250 samples), so its runs start
+#: inside the stationary tubes (a random vertex of half St_N and half Sb_N).
+ESTIMATED: dict[str, tuple] = {
+    "3.1": ((0.8, 1.0), (1.2, 1.0 + 1e-9), (1.5, 1.5), 0, None),
+    "3.2": ((1.0, 0.8), (1.0 + 1e-9, 1.2), (1.0, 2.5), 1,
+            ((1.5, 4.0, 16.0), (2.0, 6.0, 22.0), (3.0, 8.0, 28.0))),
+}
+
+
+def estimated_designs() -> dict[str, tuple[BedDesignModel, Any, Any]]:
+    """The certified offset-free designs of :data:`ESTIMATED`: (model, stationary stage,
+    transient certificate from START or None)."""
+    from tubempc.plants import bed_design_model
+    from tubempc.plants.bed_offset_free import stationary_offset_free, transient_offset_free
+    from tubempc.systems.parameters import ParameterBox
+
+    out = {}
+    for name, (lo, hi, region, _, levels) in ESTIMATED.items():
+        m = bed_design_model(box=ParameterBox(lo, hi))
+        st = stationary_offset_free(m, x_region=region)
+        if not st.ok:
+            raise InfeasibleDesignError(f"case {name} without the oracle: the stationary "
+                                        f"certificate fails ({st.margins})",
+                                        condition=min(st.margins, key=st.margins.get),
+                                        margin=min(st.margins.values()))
+        tc = None if levels is None else transient_offset_free(
+            m, st, START, np.abs(INITIAL_ERROR) + _INITIAL_ERROR_SLACK, levels)
+        out[name] = (m, st, tc)
+    return out
+
+
+#: The transient is certified for true states within |x0 - xhat0| <= |INITIAL_ERROR| + this
+#: (a box around the one start the runs use).
+_INITIAL_ERROR_SLACK = 0.1
+
+
+def estimated_bound(st: Any, tc: Any) -> float:
+    """Guaranteed |T - 70 C| from SETTLE_STEPS on: the transient's bounds, then St/Sb's."""
+    if tc is None:
+        return float(st.setpoint_bound)
+    return float(max(tc.T_bound(k, st.setpoint_bound) for k in range(SETTLE_STEPS, STEPS + 1)))
+
+
+def estimated_rows(designs_: dict[str, tuple[BedDesignModel, Any]], seed: int = SEED
+                   ) -> list[RunSummary]:
+    """Closed loops of the offset-free designs on the nonlinear twin, factor 0.8, 1.0, 1.2 of
+    the varied parameter, inlet +-0.2 K and noise +-0.1 K at their vertices, STEPS samples;
+    from START where the transient is certified, else from inside the stationary tubes."""
+    from tubempc.plants.bed_offset_free import simulate_offset_free
+
+    p, rng, rows = DEFAULT_FLUIDIZED_BED, np.random.default_rng(seed), []
+    for name, (m, st, tc) in designs_.items():
+        col = ESTIMATED[name][3]
+        for f in (0.8, 1.0, 1.2):
+            factors = np.ones(2)
+            factors[col] = f
+            run = simulate_offset_free(m, st, factors, STEPS, rng, transient=tc,
+                                       initial_error=INITIAL_ERROR)
+            T = run.x[:-1, 1] + m.x_s[1]
+            t_in = m.u_s + run.u + run.w
+            margin = np.minimum.reduce([p.bed_safe_limit_K - T, T - p.ambient_K,
+                                        p.inlet_max_K - t_in, t_in - p.ambient_K])
+            err = np.abs(run.x[:, 1])
+            start = "from 67 C" if tc is not None else "stationary stage only"
+            label = (f"{('k_p', 'dH')[col]} x{f:.1f}, theta estimated ({start}, bound "
+                     f"{estimated_bound(st, tc):.2f} K after {SETTLE_STEPS} min)")
+            rows.append(RunSummary(name, label, float(err[SETTLE_STEPS:].max()),
+                                   float(margin.min()),
+                                   run.violations + int(np.count_nonzero(margin < 0.0)), True,
+                                   float(err.max()), "estimated"))
+    return rows
 
 
 def physical_margin(case: Case3, result: Any) -> np.ndarray:
@@ -338,6 +419,8 @@ def reproduce(out_dir: str | Path, progress: Callable[..., None] | None = None
     inlet, noise = designs.CASE_3["inlet_K"], designs.CASE_3["noise_K"]
     res = run(case, Adversarial(bed_plant(design, m, inlet)), inlet_K=inlet, noise_K=noise)
     rows.append(summarise(case, "3.1-3.4", ADVERSARIAL_LABEL, res, True))
+    estimated = estimated_designs()
+    rows += estimated_rows(estimated)
     _write_table(out, rows, bound)
     written["table-case-3.csv"] = out / "table-case-3.csv"
     written["table-case-3.md"] = out / "table-case-3.md"
@@ -352,6 +435,10 @@ def reproduce(out_dir: str | Path, progress: Callable[..., None] | None = None
                "V": [b.tolist() for b in design.system.V.bounding_box()],
                "X": [b.tolist() for b in design.system.X.bounding_box()],
                "U": [b.tolist() for b in design.system.U.bounding_box()],
+               "setpoint_error_bound_estimated_K": {k: estimated_bound(st, tc)
+                                                    for k, (_, st, tc) in estimated.items()},
+               "estimated_transient_steps": {k: None if tc is None else tc.steps
+                                             for k, (_, _, tc) in estimated.items()},
                "rows": [r.__dict__ for r in rows]}
     (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
     written["summary"] = out / "summary.json"
@@ -359,23 +446,25 @@ def reproduce(out_dir: str | Path, progress: Callable[..., None] | None = None
 
 
 def _write_table(out: Path, rows: list[RunSummary], bound: float) -> None:
-    columns = ["case", "scenario", "max_abs_setpoint_error_K", "min_constraint_margin",
-               "violations"]
+    columns = ["case", "scenario", "parameter_information", "max_abs_setpoint_error_K",
+               "min_constraint_margin", "violations"]
     with open(out / "table-case-3.csv", "w", newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow(columns)
         for r in rows:
-            writer.writerow([r.case, r.scenario, f"{r.max_abs_setpoint_error_K:.4f}",
+            writer.writerow([r.case, r.scenario, r.parameter_information,
+                             f"{r.max_abs_setpoint_error_K:.4f}",
                              f"{r.min_constraint_margin:.3f}", r.violations])
     lines = ["# Case 3: tube MPC of the nonlinear pilot fluidized bed (set point 70 C)", "",
              f"Set-point error = max |T - 70 C| after {SETTLE_STEPS} min of a {STEPS}-min run; "
              f"guaranteed ultimate bound {bound:.3f} K (Sb_N + St_N along T). Constraint margin"
              " = smallest distance (K) to bed T in [25, 85] C and inlet in [25, 90] C. "
              "Violations = theorem flags failed + physical limits crossed.", "",
-             "| case | scenario | set-point error (K) | whole run (K) | margin (K) | "
-             "violations | certified |", "|---|---|---|---|---|---|---|"]
+             "| case | scenario | parameters | set-point error (K) | whole run (K) | margin (K) | "
+             "violations | certified |", "|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r.case} | {r.scenario} | {r.max_abs_setpoint_error_K:.3f} | "
+        lines.append(f"| {r.case} | {r.scenario} | {r.parameter_information} | "
+                     f"{r.max_abs_setpoint_error_K:.3f} | "
                      f"{r.max_abs_setpoint_error_whole_run_K:.3f} | "
                      f"{r.min_constraint_margin:.2f} | {r.violations} | "
                      f"{'yes' if r.certified else 'no'} |")

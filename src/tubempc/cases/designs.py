@@ -233,9 +233,10 @@ CASE_3_INLET_2PCT_K: float = 0.02 * (325.2486 - 273.15)
 #: (r = 0.2). With the sampled residual bound (before issue 14) r = 0.15 certified and held the
 #: start; the proven bound is smaller (T upper 0.254 K against 0.410), so the stationary tube
 #: Sb_1 = Sb_N shrank and (0, -3) left the stage-1 domain at r = 0.15; r = 0.2, 0.25, 0.3 all
-#: certify and hold the start (set-point bounds 3.30, 3.35, 3.41 K). For the +-2 % noise of case 3.3 (1.4 K) no point of
-#: that grid (L_2 in 0.2..0.8, K = -dlqr(Q, R), r in {0.15, 0.3}, design boxes |T - 70 C| <=
-#: 6, 9, 12 K with |u| <= 12, 12, 15 K) certifies: T1 fails (Xbar_1 empty) or R_N ∩ (X ⊖ St_N) is
+#: certify and hold the start (set-point bounds 3.30, 3.35, 3.41 K).
+#: For the +-2 % noise of case 3.3 (1.4 K) no point of that grid (L_2 in 0.2..0.8,
+#: K = -dlqr(Q, R), r in {0.15, 0.3}, design boxes |T - 70 C| <= 6, 9, 12 K with
+#: |u| <= 12, 12, 15 K) certifies: T1 fails (Xbar_1 empty) or R_N ∩ (X ⊖ St_N) is
 #: empty: the noise enters both tubes through L.
 CASE_3_INLET_2PCT = {"inlet_K": CASE_3_INLET_2PCT_K, "region_sizes": (0.2,)}
 
