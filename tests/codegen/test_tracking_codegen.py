@@ -491,3 +491,49 @@ def test_codegen_command_reads_a_tracking_design_and_reports_family_and_regions(
         print(f"case 1.1 tracking on the Cortex-M4: flash {m4['flash_bytes']} B, RAM "
               f"{m4['ram_bytes']} B, {m4['per_step_median']:.0f} instructions per step")
         assert m4["matches_host"] and 0 < m4["flash_bytes"] < 256 * 1024
+
+
+@pytest.mark.parametrize("name", ["case11", "oscillator"])
+def test_sanitized_builds_agree_with_the_ctypes_build(designs, host_fw, name):
+    """ASan + UBSan: the fuzz driver (random bytes, NaN/Inf/huge values and valid inputs,
+    with the state's reference) and the closed loop with reference jumps, bit for bit
+    against the optimised builds."""
+    import subprocess
+
+    from tubempc.codegen.build import build
+
+    needs("sanitize")
+    d = designs[name]
+    s = d.system
+    fw, res = host_fw(name, "float32")
+    bdir = build(res.outdir, "sanitize")
+    rng = np.random.default_rng(23)
+    width = s.ny + s.n_vertices
+    recs = rng.integers(0, 256, size=(2000, 4 * width), dtype=np.uint8).view(np.float32).copy()
+    specials = np.array([np.nan, np.inf, -np.inf, 1e30, 0.0, 1.0, 3e38], dtype=np.float32)
+    mask = rng.random(recs.shape) < 0.3
+    recs[mask] = rng.choice(specials, size=int(mask.sum()))
+    valid = rng.random(len(recs)) < 0.5
+    recs[valid] = np.hstack([rng.normal(0, 0.5, (int(valid.sum()), s.ny)),
+                             rng.dirichlet(np.ones(s.n_vertices), int(valid.sum()))])
+    proc = subprocess.run([str(bdir.resolve() / "fuzz")], input=recs.tobytes(),
+                          capture_output=True, timeout=120, check=False)
+    assert proc.returncode == 0, proc.stderr.decode()[-2000:]
+    assert b"runtime error" not in proc.stderr and b"AddressSanitizer" not in proc.stderr
+    lines = proc.stdout.decode().splitlines()
+    assert len(lines) == len(recs)
+    fw.reset(np.zeros(s.nx))
+    r0 = np.asarray(res.tables.ref_default, float)  # what tmpc_init holds in the state
+    codes = {"ok": 0, "infeasible": 1, "bad_input": 2}
+    for rec, line in zip(recs, lines, strict=True):
+        u, status = fw.step_ref(rec[:s.ny], rec[s.ny:], r0)
+        f = line.split()
+        assert int(f[0]) == codes[status] and int(f[1]) == fw.stage
+        u_bits = np.frombuffer(bytes.fromhex(f[2])[::-1], dtype=np.float32)[0]
+        assert np.array_equal(np.array(u_bits, float), u[0], equal_nan=True)
+    assert {int(ln.split()[0]) for ln in lines} >= {0, 2}
+    host = run_loop(res.outdir, "host", _dims_of(res))
+    proc = subprocess.run([str(bdir.resolve() / "loop")], capture_output=True, text=True,
+                          timeout=120, check=False)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert tuple(ln.strip() for ln in proc.stdout.splitlines() if ln.startswith("S ")) == host.raw

@@ -338,6 +338,7 @@ int main(void)
 {
     tmpc_state st;
     tmpc_real rec[TMPC_NY + TMPC_NV], u[TMPC_NU], z[TMPC_NX + TMPC_NU];
+    tmpc_real p[TMPC_NP] = {0}; /* the laws' point: xhat, or (xhat, r) in the tracking family */
     unsigned m;
     tmpc_init(&st, 0);
     while (fread(rec, sizeof(tmpc_real), TMPC_NY + TMPC_NV, stdin) == TMPC_NY + TMPC_NV) {
@@ -354,7 +355,7 @@ int main(void)
         || tmpc_step(&st, 0, rec, u) != TMPC_BAD_INPUT
         || tmpc_step(&st, rec, 0, u) != TMPC_BAD_INPUT
         || tmpc_step(&st, rec, rec, 0) != TMPC_BAD_INPUT
-        || tmpc_law(0u, st.xhat, z) != TMPC_BAD_INPUT) {
+        || tmpc_law(0u, p, z) != TMPC_BAD_INPUT) {
         return 1;
     }
     return 0;
