@@ -537,3 +537,17 @@ def test_sanitized_builds_agree_with_the_ctypes_build(designs, host_fw, name):
                           timeout=120, check=False)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert tuple(ln.strip() for ln in proc.stdout.splitlines() if ln.startswith("S ")) == host.raw
+
+
+def test_codegen_command_warns_before_an_avr_image_that_cannot_fit(case11, small, tmp_path,
+                                                                    capsys):
+    """No toolchain needed: the estimate of the tables is checked at export."""
+    from tubempc.cli import main
+
+    path = case11.save(tmp_path / "big" / "design.json")
+    assert main(["codegen", str(path), "--out", str(tmp_path / "fw"), "--target", "avr"]) == 0
+    err = capsys.readouterr().err
+    assert "over the ATmega328P's 32768 B of flash" in err and "1450 regions" in err
+    path = small.save(tmp_path / "small" / "design.json")
+    assert main(["codegen", str(path), "--out", str(tmp_path / "fw2"), "--target", "avr"]) == 0
+    assert "warning" not in capsys.readouterr().err

@@ -25,7 +25,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                     "(observer, stage schedule, explicit law, status, safe output), with a "
                     "Makefile for host, Cortex-M4F, Cortex-M3 and ATmega328P.")
     p.add_argument("design", type=Path,
-                   help="a design.json written by Design.save or ScheduledDesign.save")
+                   help="a design.json written by Design.save, ScheduledDesign.save or "
+                        "TrackingDesign.save (any family with explicit laws)")
     p.add_argument("--target", choices=TARGETS, default="host",
                    help="default target of the generated Makefile (default host)")
     p.add_argument("--precision", choices=PRECISIONS, default="float32",
@@ -64,6 +65,7 @@ def run(args: argparse.Namespace) -> int:
           f"{t.n_regions} regions, {result.compact.n_nodes} tree nodes, "
           f"{len(result.compact.law_f)} laws, {result.compact.n_hyperplanes} "
           f"hyperplanes); build with: make -C {result.outdir} {args.target}")
+    _warn_avr_flash(result)
     if not args.report:
         return 0
     dims = (t.nx, t.nu, t.ny, t.nv)
@@ -79,3 +81,24 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(format_report(reports, header=f"report ({', '.join(targets)}):"))
     return 0
+
+
+#: The ATmega328P's flash (the avr target).
+_AVR_FLASH = 32 * 1024
+
+
+def _warn_avr_flash(result: Any) -> None:
+    """Say before building when the tables alone exceed the ATmega328P's flash (the linker
+    would fail with "region `text' overflowed"), with the numbers and what to do."""
+    import sys
+
+    from tubempc.codegen.emit import _index_bits
+
+    if result.target != "avr":
+        return
+    tables = result.compact.flash_bytes(4, _index_bits(result.tables, result.compact) // 8)
+    if tables > _AVR_FLASH:
+        print(f"warning: the tables alone take ~{tables} B ({result.tables.n_regions} regions, "
+              f"{result.compact.n_nodes} tree nodes), over the ATmega328P's {_AVR_FLASH} B of "
+              f"flash by ~{tables - _AVR_FLASH} B: `make avr` will not link; use a Cortex-M "
+              "target or a design with fewer regions (docs/codegen.md)", file=sys.stderr)
