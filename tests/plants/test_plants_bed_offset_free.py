@@ -7,12 +7,8 @@ import pytest
 
 from tubempc.errors import DimensionError, InfeasibleDesignError
 from tubempc.plants import bed_design_model
-from tubempc.plants.bed_offset_free import (
-    design_offset_free_estimator,
-    simulate_offset_free,
-    stationary_offset_free,
-    transient_offset_free,
-)
+from tubempc.plants.bed_offset_free import design_offset_free_estimator, stationary_offset_free
+from tubempc.plants.bed_offset_free_loop import simulate_offset_free, transient_offset_free
 from tubempc.systems.parameters import ParameterBox
 from tubempc.tolerances import CERTIFICATE_MARGIN
 

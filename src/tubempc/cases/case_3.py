@@ -231,7 +231,8 @@ def estimated_designs() -> dict[str, tuple[BedDesignModel, Any, Any]]:
     """The certified offset-free designs of :data:`ESTIMATED`: (model, stationary stage,
     transient certificate from START or None)."""
     from tubempc.plants import bed_design_model
-    from tubempc.plants.bed_offset_free import stationary_offset_free, transient_offset_free
+    from tubempc.plants.bed_offset_free import stationary_offset_free
+    from tubempc.plants.bed_offset_free_loop import transient_offset_free
     from tubempc.systems.parameters import ParameterBox
 
     out = {}
@@ -266,7 +267,7 @@ def estimated_rows(designs_: dict[str, tuple[BedDesignModel, Any]], seed: int = 
     """Closed loops of the offset-free designs on the nonlinear twin, factor 0.8, 1.0, 1.2 of
     the varied parameter, inlet +-0.2 K and noise +-0.1 K at their vertices, STEPS samples;
     from START where the transient is certified, else from inside the stationary tubes."""
-    from tubempc.plants.bed_offset_free import simulate_offset_free
+    from tubempc.plants.bed_offset_free_loop import simulate_offset_free
 
     p, rng, rows = DEFAULT_FLUIDIZED_BED, np.random.default_rng(seed), []
     for name, (m, st, tc) in designs_.items():

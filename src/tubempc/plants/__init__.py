@@ -10,7 +10,10 @@ Fluidized bed (report eqs. 3.16-3.17, Tables 3.1, 4.2):
     :mod:`~tubempc.plants.fluidized_bed` the nonlinear twin, :mod:`~tubempc.plants.bed_analysis`
     open-loop analysis, :mod:`~tubempc.plants.fluidized_bed_lpv` the LPV design model and the
     bounds that make it cover the plant, :mod:`~tubempc.plants.bed_feedforward` the
-    equilibrium feedforward of the case-3 loop and the bound of its residual.
+    equilibrium feedforward of the case-3 loop and the bound of its residual;
+    :mod:`~tubempc.plants.intervals` and :mod:`~tubempc.plants.bed_enclosure` prove those
+    bounds (interval arithmetic on the RK4 map); :mod:`~tubempc.plants.bed_offset_free` and
+    :mod:`~tubempc.plants.bed_offset_free_loop` the loop without the oracle (theta estimated).
 """
 
 from tubempc.plants.bed_analysis import (
