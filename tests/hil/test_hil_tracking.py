@@ -172,3 +172,27 @@ def test_bad_arguments_are_typed(tmp_path, case11_path):
     args = SimpleNamespace(reference="-10,3", reference_period=3)
     R = _reference(args, d, 8)
     np.testing.assert_array_equal(R[:, 0], [-10, -10, -10, 3, 3, 3, 3, 3])
+
+
+def test_link_faults_do_not_change_the_tracking_loop(tmp_path):
+    """Bit flips (the reference field included), truncations, drops, garbage and reply faults
+    on QEMU: the firmware rejects every bad frame, steps once per sample, and the loop is bit
+    for bit the fault-free one (same seed), with no theorem violation."""
+    from tubempc.hil import Faults
+    from tubempc.hil.tracking import run_hil_tracking
+
+    _needs("cortex-m4")
+    d = small_tracking()
+    clean = run_hil_tracking(d, "cortex-m4", tmp_path / "clean", steps=40, seed=5,
+                             figures=False)
+    faulty = run_hil_tracking(d, "cortex-m4", tmp_path / "faulty", steps=40, seed=5,
+                              figures=False,
+                              faults=Faults(flip=0.25, truncate=0.1, drop=0.05, garbage=0.1,
+                                            drop_reply=0.05, corrupt_reply=0.05, seed=2))
+    s = faulty.summary
+    print(f"tracking HIL with faults: {s['frames_sent']} frames, {s['bad_frames_detected']} "
+          f"rejected by the firmware, {s['theorem_violations']} violations")
+    assert s["theorem_violations"] == 0 and s["statuses"] == ["ok"]
+    assert s["bad_frames_detected"] > 5 and s["frames_sent"] > 50
+    np.testing.assert_array_equal(faulty.u, clean.u)
+    np.testing.assert_array_equal(faulty.xhat, clean.xhat)
