@@ -266,6 +266,10 @@ CODEGEN_SCHEDULED_FLOAT64_TOL: float = 1e-12
 #: reference (|du| ~ 1e-2) fails. float64: numpy's operations in another order (<= 1e-14).
 CODEGEN_TRACKING_FLOAT32_TOL: float = 1e-5
 CODEGEN_TRACKING_FLOAT64_TOL: float = 1e-12
+#: The tracking firmware's law (float64) against daqp's on-line QP of the stage problem at the
+#: same (xhat, r), relative to max(1, |(xhat, r)|): measured <= 6e-14 (case 1.1, 750 points)
+#: (tests/codegen/test_tracking_codegen.py prints them); a wrong region or gain (~1e-2) fails.
+CODEGEN_TRACKING_QP_TOL: float = 1e-6
 
 #: Interval arithmetic (tubempc.plants.intervals): libm's and numpy's ``exp`` are faithful, not
 #: correctly rounded (glibc: < 1 ulp; numpy's SIMD double exp: < 4 ulp), so an interval ``exp``

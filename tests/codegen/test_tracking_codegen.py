@@ -25,7 +25,11 @@ from tubempc.codegen.build import run_loop, sizes
 from tubempc.codegen.emit import LoopScenario
 from tubempc.codegen.report import default_scenario
 from tubempc.errors import CodegenError
-from tubempc.tolerances import CODEGEN_TRACKING_FLOAT32_TOL, CODEGEN_TRACKING_FLOAT64_TOL
+from tubempc.tolerances import (
+    CODEGEN_TRACKING_FLOAT32_TOL,
+    CODEGEN_TRACKING_FLOAT64_TOL,
+    CODEGEN_TRACKING_QP_TOL,
+)
 
 from ._codegen_helpers import needs
 
@@ -307,15 +311,17 @@ def test_single_steps_inside_and_outside_the_domain(designs, host_fw, name, prec
     assert count["ok"] > 150 and count["infeasible"] > 150 and count["near"] <= 5
 
 
-def test_c_law_matches_the_online_qp(oscillator, host_fw):
+@pytest.mark.parametrize("name", ["oscillator", "case11"])
+def test_c_law_matches_the_online_qp(designs, host_fw, name):
     """The C law (tmpc_law, float64) at random points (xhat, r) of every stage's domain
-    against daqp's answer of the stage QP, on the system not in the repo."""
-    fw, _ = host_fw("oscillator", "float64")
+    against daqp's answer of the stage QP (on the system not in the repo and case 1.1)."""
+    d = designs[name]
+    fw, _ = host_fw(name, "float64")
     rng = np.random.default_rng(2)
-    s = oscillator.system
-    n = 0
-    for st in oscillator.stages:
-        problem = oscillator.stage_problem(st.index)
+    s = d.system
+    n, worst = 0, 0.0
+    for st in d.stages:
+        problem = d.stage_problem(st.index)
         V = np.vstack([np.asarray(r.vertices) for r in st.law.solution.regions])
         pts = V[rng.integers(len(V), size=(150, 3))].mean(axis=1)  # inside the convex domain
         U, status, _ = fw.law_many(st.index, pts)
@@ -323,9 +329,12 @@ def test_c_law_matches_the_online_qp(oscillator, host_fw):
             z, _ = problem.online_qp(p)
             assert z is not None and code == 0, (st.index, p)
             u_qp = z[s.nx:s.nx + s.nu] + st.K @ (p[:s.nx] - z[:s.nx])
-            assert np.abs(u - u_qp).max() <= 1e-6, (st.index, p, u, u_qp)
+            gap = float(np.abs(u - u_qp).max()) / max(1.0, float(np.abs(p).max()))
+            assert gap <= CODEGEN_TRACKING_QP_TOL, (st.index, p, u, u_qp)
+            worst = max(worst, gap)
             n += 1
-    assert n == 150 * oscillator.n_stages
+    print(f"{name}: C law vs on-line QP at {n} points (xhat, r): max relative gap {worst:.1e}")
+    assert n == 150 * d.n_stages
 
 
 def test_export_names_the_family_and_the_reference_input(case11, tmp_path):
