@@ -215,12 +215,18 @@ int tmpc_step(tmpc_state *state, const tmpc_real y[TMPC_NY], const tmpc_real lam
     for (j = 0; j < TMPC_NV; ++j) {
         w[j] = w[j] / wsum;
     }
-    for (l = 0; l < TMPC_NY; ++l) { /* innovation y - C(lam) xhat */
+"""
+
+#: The end of the step shared by the tube and the tracking family: the observer
+#: xhat+ = A(w) xhat + B(w) u + L_i (y - C(w) xhat) with numpy's summation order and the
+#: stage schedule. ``@WEIGHTS@`` names the C array of the weights: the clipped, renormalised
+#: ``w`` of the tube family, the measured ``lam`` of the tracking family.
+OBSERVER_TAIL_C = r"""    for (l = 0; l < TMPC_NY; ++l) { /* innovation y - C(lam) xhat */
         s = (tmpc_real)0;
         for (k = 0; k < TMPC_NX; ++k) {
             m_ij = (tmpc_real)0;
             for (j = 0; j < TMPC_NV; ++j) {
-                m_ij += w[j] * TMPC_RD_REAL(&tmpc_tab_C[(j * TMPC_NY + l) * TMPC_NX + k]);
+                m_ij += @WEIGHTS@[j] * TMPC_RD_REAL(&tmpc_tab_C[(j * TMPC_NY + l) * TMPC_NX + k]);
             }
             s += m_ij * state->xhat[k];
         }
@@ -231,7 +237,7 @@ int tmpc_step(tmpc_state *state, const tmpc_real y[TMPC_NY], const tmpc_real lam
         for (k = 0; k < TMPC_NX; ++k) {
             m_ij = (tmpc_real)0;
             for (j = 0; j < TMPC_NV; ++j) {
-                m_ij += w[j] * TMPC_RD_REAL(&tmpc_tab_A[(j * TMPC_NX + i) * TMPC_NX + k]);
+                m_ij += @WEIGHTS@[j] * TMPC_RD_REAL(&tmpc_tab_A[(j * TMPC_NX + i) * TMPC_NX + k]);
             }
             a += m_ij * state->xhat[k];
         }
@@ -239,7 +245,7 @@ int tmpc_step(tmpc_state *state, const tmpc_real y[TMPC_NY], const tmpc_real lam
         for (m = 0; m < TMPC_NU; ++m) {
             m_ij = (tmpc_real)0;
             for (j = 0; j < TMPC_NV; ++j) {
-                m_ij += w[j] * TMPC_RD_REAL(&tmpc_tab_B[(j * TMPC_NX + i) * TMPC_NU + m]);
+                m_ij += @WEIGHTS@[j] * TMPC_RD_REAL(&tmpc_tab_B[(j * TMPC_NX + i) * TMPC_NU + m]);
             }
             b += m_ij * u[m];
         }
@@ -258,6 +264,11 @@ int tmpc_step(tmpc_state *state, const tmpc_real y[TMPC_NY], const tmpc_real lam
     return status;
 }
 """
+
+
+def observer_tail(weights: str) -> str:
+    """:data:`OBSERVER_TAIL_C` with the weights array ``weights`` ("w" or "lam")."""
+    return OBSERVER_TAIL_C.replace("@WEIGHTS@", weights)
 
 
 LOCATE_DOMAIN_C = r"""/* Layout "domain" (tubempc.codegen.compact): a leaf with one
@@ -355,10 +366,11 @@ def controller_source(layout: str, family: str = "offline-tube") -> str:
     ``family`` ("offline-tube"; "scheduled-tube": the step of
     :mod:`tubempc.codegen._c_scheduled`; "tracking-tube": :mod:`tubempc.codegen._c_tracking`)."""
     from tubempc.codegen._c_scheduled import SCHEDULED_STEP_C
-    from tubempc.codegen._c_tracking import TRACKING_STEP_C
+    from tubempc.codegen._c_tracking import TRACKING_STEP_C, TRACKING_STEP_END_C
     from tubempc.codegen.tables import SCHEDULED_FAMILY, TRACKING_FAMILY
 
     locate = LOCATE_DOMAIN_C if layout == "domain" else LOCATE_REGIONS_C
     step = {SCHEDULED_FAMILY: SCHEDULED_STEP_C,
-            TRACKING_FAMILY: TRACKING_STEP_C}.get(family, TUBE_STEP_C)
+            TRACKING_FAMILY: TRACKING_STEP_C + observer_tail("lam") + TRACKING_STEP_END_C,
+            }.get(family, TUBE_STEP_C + observer_tail("w"))
     return CONTROLLER_HEAD_C + locate + CONTROLLER_LAW_C + step

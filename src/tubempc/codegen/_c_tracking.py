@@ -21,7 +21,7 @@ harnesses and the HIL firmware drive all families through one call.
 
 from __future__ import annotations
 
-__all__ = ["TRACKING_STEP_C", "TRACKING_API_H"]
+__all__ = ["TRACKING_STEP_C", "TRACKING_STEP_END_C", "TRACKING_API_H"]
 
 #: Declarations the tracking family adds to ``tubempc.h``.
 TRACKING_API_H = r"""
@@ -100,49 +100,12 @@ int tmpc_step_ref(tmpc_state *state, const tmpc_real y[TMPC_NY], const tmpc_real
         tmpc_safe(u); /* infeasible: the law is never extrapolated */
     }
     /* numpy's tensordot(lam, A): the weights as measured (TrackingController._blend) */
-    for (l = 0; l < TMPC_NY; ++l) { /* innovation y - C(lam) xhat */
-        s = (tmpc_real)0;
-        for (k = 0; k < TMPC_NX; ++k) {
-            m_ij = (tmpc_real)0;
-            for (j = 0; j < TMPC_NV; ++j) {
-                m_ij += lam[j] * TMPC_RD_REAL(&tmpc_tab_C[(j * TMPC_NY + l) * TMPC_NX + k]);
-            }
-            s += m_ij * state->xhat[k];
-        }
-        res[l] = y[l] - s;
-    }
-    for (i = 0; i < TMPC_NX; ++i) {
-        a = (tmpc_real)0;
-        for (k = 0; k < TMPC_NX; ++k) {
-            m_ij = (tmpc_real)0;
-            for (j = 0; j < TMPC_NV; ++j) {
-                m_ij += lam[j] * TMPC_RD_REAL(&tmpc_tab_A[(j * TMPC_NX + i) * TMPC_NX + k]);
-            }
-            a += m_ij * state->xhat[k];
-        }
-        b = (tmpc_real)0;
-        for (m = 0; m < TMPC_NU; ++m) {
-            m_ij = (tmpc_real)0;
-            for (j = 0; j < TMPC_NV; ++j) {
-                m_ij += lam[j] * TMPC_RD_REAL(&tmpc_tab_B[(j * TMPC_NX + i) * TMPC_NU + m]);
-            }
-            b += m_ij * u[m];
-        }
-        c = (tmpc_real)0;
-        for (l = 0; l < TMPC_NY; ++l) {
-            c += TMPC_RD_REAL(&tmpc_tab_L[((stage - 1u) * TMPC_NX + i) * TMPC_NY + l]) * res[l];
-        }
-        xn[i] = (a + b) + c;
-    }
-    for (i = 0; i < TMPC_NX; ++i) {
-        state->xhat[i] = xn[i];
-    }
-    if (state->stage < (unsigned)TMPC_NSTAGES) {
-        state->stage = (uint16_t)(state->stage + 1u);
-    }
-    return status;
-}
+"""
 
+#: After :data:`TRACKING_STEP_C` and the shared observer
+#: (:func:`tubempc.codegen._c_controller.observer_tail` with the measured ``lam``):
+#: ``tmpc_step`` with the reference held in the state.
+TRACKING_STEP_END_C = r"""
 int tmpc_step(tmpc_state *state, const tmpc_real y[TMPC_NY], const tmpc_real lam[TMPC_NV],
               tmpc_real u[TMPC_NU])
 {
