@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from tubempc._json import dumps, write_json
+from tubempc.codegen.build import QEMU_TICKS_PER_INSTRUCTION
 from tubempc.errors import DimensionError
 from tubempc.hil.link import Emulator, Faults, Link, build_firmware
 from tubempc.hil.protocol import Layout
@@ -31,8 +32,6 @@ from tubempc.tolerances import HIL_TRAJECTORY_TOL
 __all__ = ["run_hil", "HILResult", "VariantRun", "CASE_NAMES"]
 
 CASE_NAMES = ("case-3.1", "case-3.2", "case-3.3", "case-3.4")
-#: QEMU mps2 SysTick ticks per instruction under -icount shift=10 (tubempc.codegen.build).
-_TICKS_PER_INSTRUCTION = 25.6
 
 
 @dataclass(frozen=True)
@@ -257,7 +256,7 @@ def _run_variant(cs: Any, link: Link, log: _Log, label: str, kw: dict, inlet: fl
         log.write(event="sample", variant=label, k=k, x=x.tolist(), y=y.tolist(),
                   lam=np.asarray(lam).tolist(), w=np.asarray(w).tolist(), u=u.tolist(),
                   status=rep.status_name, stage=rep.stage, xhat_next=rep.xhat.tolist(),
-                  instructions=rep.ticks / _TICKS_PER_INSTRUCTION, n_steps=rep.n_steps,
+                  instructions=rep.ticks / QEMU_TICKS_PER_INSTRUCTION, n_steps=rep.n_steps,
                   n_rejected=rep.n_rejected, exchange_ms=round((t2 - t1) * 1e3, 4),
                   deadline_miss=bool(miss), violation=bool(bad))
         xs.append(x_next)
@@ -265,7 +264,7 @@ def _run_variant(cs: Any, link: Link, log: _Log, label: str, kw: dict, inlet: fl
         st.append(rep.status_name)
         lams.append(np.asarray(lam, dtype=float))
         ws.append(np.asarray(w, dtype=float))
-        ins.append(rep.ticks / _TICKS_PER_INSTRUCTION)
+        ins.append(rep.ticks / QEMU_TICKS_PER_INSTRUCTION)
         ex.append(t2 - t1)
         x = x_next
         if period is not None:

@@ -26,17 +26,23 @@ from typing import Any
 import numpy as np
 
 from tubempc._json import write_json
-from tubempc.errors import CodegenError, DimensionError
-from tubempc.hil.link import Emulator, Faults, Link, build_firmware, missing_tools
+from tubempc.errors import DimensionError
+from tubempc.hil._lpv_loop import (
+    Sample,
+    check_run_arguments,
+    common_summary,
+    float32_start,
+    link_and_timing_summary,
+    run_lpv_loop,
+)
+from tubempc.hil.link import Faults, Link, build_firmware
 from tubempc.hil.protocol import Layout
-from tubempc.hil.runner import _Log, _log_attempts
 from tubempc.tolerances import HIL_TRAJECTORY_TOL
 
 __all__ = ["run_hil_scheduled", "ScheduledHILResult", "THEOREM_CHECKS"]
 
 #: The checks of every sample (docs/theory.md, "Scheduled tubes", Theorem 1), by name.
 THEOREM_CHECKS = ("xhat_in_D", "error_in_St", "x_in_X", "u_in_U", "status_ok", "stage")
-_TICKS_PER_INSTRUCTION = 25.6  # QEMU mps2 SysTick under -icount shift=10 (codegen.build)
 
 
 @dataclass(frozen=True)
@@ -58,18 +64,6 @@ class ScheduledHILResult:
     xhat_python: np.ndarray
     instructions: np.ndarray
     files: dict
-
-
-def _convex(rng: np.random.Generator, V: np.ndarray) -> np.ndarray:
-    return rng.dirichlet(np.ones(V.shape[0])) @ V
-
-
-def _weights(rng: np.random.Generator, k: int, J: int) -> np.ndarray:
-    """Random weights, every fourth sample a vertex; rounded to float32 (what the link sends)
-    and renormalised in float64, so Python's SIMPLEX_TOL check sees what the firmware sees."""
-    lam = np.eye(J)[rng.integers(J)] if k % 4 == 3 else rng.dirichlet(np.ones(J))
-    lam = lam.astype(np.float32).astype(float)
-    return lam / lam.sum()
 
 
 def run_hil_scheduled(design: Any, target: str = "cortex-m4", out: str | Path = "hil-out", *,
@@ -115,126 +109,69 @@ def run_hil_scheduled(design: Any, target: str = "cortex-m4", out: str | Path = 
     """
     from tubempc.scheduled import KIND_SCHEDULED
 
-    if getattr(design, "kind", None) != KIND_SCHEDULED:
-        raise DimensionError(f"run_hil_scheduled needs a scheduled-tube design; got kind "
-                             f"{getattr(design, 'kind', type(design).__name__)!r} (tube "
-                             "designs run in the case-3 loop, tubempc.hil.run_hil)")
-    missing = missing_tools(target)
-    if missing:
-        raise CodegenError(f"cannot run HIL on {target}: missing {', '.join(missing)} "
-                           "(install them with `make toolchains`)")
-    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
-        raise DimensionError(f"steps must be a positive integer; got {steps!r}")
+    check_run_arguments(design, KIND_SCHEDULED, "run_hil_scheduled", target, steps, noise,
+                        " (tube designs run in the case-3 loop, tubempc.hil.run_hil)")
     s = design.system
     D1 = design.stages[0].domain
-    start = (np.asarray(D1.vertices, float).mean(axis=0) if xhat0 is None
-             else np.asarray(xhat0, float).reshape(-1))
-    if start.shape != (s.nx,):
-        raise DimensionError(f"xhat0 must have shape ({s.nx},); got {start.shape}")
-    start = start.astype(np.float32).astype(float)  # the firmware's float32 estimate
+    start = float32_start(np.asarray(D1.vertices, float).mean(axis=0) if xhat0 is None
+                          else xhat0, s.nx)
     if design.start_margin(start) < 0:
         raise DimensionError(f"xhat0 = {start.tolist()} is not in D_1 (margin "
                              f"{design.start_margin(start):.3e}): not a feasible start")
     outdir = Path(out)
     outdir.mkdir(parents=True, exist_ok=True)
     elf = build_firmware(design, outdir / "firmware", target)
-    rng = np.random.default_rng(seed)
-    if not (isinstance(noise, (int, float)) and np.isfinite(noise) and noise >= 0):
-        raise DimensionError(f"noise must be a finite number >= 0; got {noise!r}")
-    W, V = (float(noise) * np.asarray(P.vertices, float) for P in (s.W, s.V))
-    E0 = np.asarray(design.initial_error.vertices, float)
-    x = start + _convex(rng, E0)
-    log = _Log(outdir / "hil-log.jsonl")
-    log.write(event="start", family=design.kind, target=target, steps=int(steps),
-              seed=int(seed), noise=float(noise), xhat0=start.tolist(), x0=x.tolist())
     ctrl = design.controller(start)
     N = design.n_stages
     counts = dict.fromkeys(THEOREM_CHECKS, 0)
-    xs, xh, us, st, stg, lams, ups, xps, ins = [x], [start], [], [], [], [], [], [], []
-    link: Link | None = None
-    where: dict[str, Any] = {"k": -1, "logged": 0}
-    try:
-        with Emulator(elf, outdir / "emulator.log", target=target) as emu:
-            if on_connected is not None:
-                on_connected(emu)
-            link = Link(emu.sock, Layout(s.nx, s.nu, s.ny, s.n_vertices),
-                        reply_timeout=reply_timeout, stall_timeout=stall_timeout,
-                        faults=faults, emulator=emu)
-            link.init(start)
-            n0 = _log_attempts(log, link, 0, design.kind, -1, where)
-            xhat = start
-            for k in range(int(steps)):
-                where["k"] = k
-                i = min(k + 1, N)
-                stage = design.stages[i - 1]
-                lam = _weights(rng, k, s.n_vertices)
-                y = np.tensordot(lam, s.C, axes=1) @ x + _convex(rng, V)
-                rep = link.step(y, lam)
-                u = np.array(rep.u, dtype=float)
-                failed = [name for name, ok in (
-                    ("xhat_in_D", stage.domain.contains(xhat)),
-                    ("error_in_St", stage.estimation_tube.contains(x - xhat)),
-                    ("x_in_X", s.X.contains(x)), ("u_in_U", s.U.contains(u)),
-                    ("status_ok", rep.status_name == "ok"), ("stage", rep.stage == i))
-                    if not ok]
-                for name in failed:
-                    counts[name] += 1
-                u_py = ctrl.step(y, lam)
-                n0 = _log_attempts(log, link, n0, design.kind, k, where)
-                log.write(event="sample", k=k, stage=int(rep.stage), x=x.tolist(),
-                          xhat=xhat.tolist(), y=y.tolist(), lam=lam.tolist(), u=u.tolist(),
-                          status=rep.status_name, u_python=u_py.tolist(),
-                          xhat_next=rep.xhat.tolist(), xhat_python=ctrl.xhat.tolist(),
-                          instructions=rep.ticks / _TICKS_PER_INSTRUCTION, violations=failed)
-                x = np.tensordot(lam, s.A, axes=1) @ x + s.B[0] @ u + _convex(rng, W)
-                xhat = np.array(rep.xhat, dtype=float)
-                xs.append(x)
-                xh.append(xhat)
-                us.append(u)
-                st.append(rep.status_name)
-                stg.append(int(rep.stage))
-                lams.append(lam)
-                ups.append(u_py)
-                xps.append(ctrl.xhat)
-                ins.append(rep.ticks / _TICKS_PER_INSTRUCTION)
-    except BaseException as exc:
-        if link is not None:
-            _log_attempts(log, link, where["logged"], design.kind, int(where["k"]))
-        log.write(event="error", type=type(exc).__name__, message=str(exc), k=where["k"])
-        log.close()
-        raise
+
+    def step(link: Link, k: int, x: np.ndarray, xhat: np.ndarray, y: np.ndarray,
+             lam: np.ndarray) -> Sample:
+        i = min(k + 1, N)
+        stage = design.stages[i - 1]
+        rep = link.step(y, lam)
+        u = np.array(rep.u, dtype=float)
+        failed = [name for name, ok in (
+            ("xhat_in_D", stage.domain.contains(xhat)),
+            ("error_in_St", stage.estimation_tube.contains(x - xhat)),
+            ("x_in_X", s.X.contains(x)), ("u_in_U", s.U.contains(u)),
+            ("status_ok", rep.status_name == "ok"), ("stage", rep.stage == i))
+            if not ok]
+        for name in failed:
+            counts[name] += 1
+        u_py = ctrl.step(y, lam)
+        return Sample(rep, u, u_py, failed, outputs={"xhat_python": ctrl.xhat.tolist()},
+                      extra=ctrl.xhat)
+
+    trace = run_lpv_loop(design, elf, outdir, target, steps=int(steps), seed=seed,
+                         noise=noise, start=start, layout=Layout(s.nx, s.nu, s.ny, s.n_vertices),
+                         step=step, input_matrix=lambda lam: s.B[0], faults=faults,
+                         reply_timeout=reply_timeout, stall_timeout=stall_timeout,
+                         on_connected=on_connected)
+    x, xhat, log = trace.x[-1], trace.xhat[-1], trace.log
     # the state the last step leads to must satisfy the theorem too
     last = design.stages[min(int(steps) + 1, N) - 1]
     counts["xhat_in_D"] += int(not last.domain.contains(xhat))
     counts["error_in_St"] += int(not last.estimation_tube.contains(x - xhat))
     counts["x_in_X"] += int(not s.X.contains(x))
-    arrays = [np.array(a, dtype=float) for a in (xs, xh, us, lams, ups, xps, ins)]
+    arrays = [np.array(a, dtype=float) for a in (trace.x, trace.xhat, trace.u, trace.lam,
+                                                 trace.u_python, trace.extra,
+                                                 trace.instructions)]
     for a in arrays:
         a.setflags(write=False)
     X_a, XH_a, U_a, L_a, UP_a, XP_a, I_a = arrays
     dev_u = float(np.max(np.abs(U_a - UP_a)))
     dev_x = float(np.max(np.abs(XH_a[1:] - XP_a)))
-    summary = {
-        "family": design.kind, "target": target, "samples": int(steps), "seed": int(seed),
-        "noise": float(noise),
-        "stages": N, "regions_per_stage": [int(st_.law.n_regions) for st_ in design.stages],
-        "plant": "the design's LPV model (w in W, v in V, lam on the simplex)",
-        "theorem_violations": int(sum(counts.values())), "violations_by_check": counts,
-        "statuses": sorted(set(st)), "frames_sent": len(link.attempts),
-        "bad_frames_detected": int(link.firmware_rejected),
-        "max_deviation_u": dev_u, "max_deviation_xhat": dev_x,
-        "deviation_tolerance": HIL_TRAJECTORY_TOL,
-        "within_tolerance": bool(max(dev_u, dev_x) <= HIL_TRAJECTORY_TOL),
-        "instructions_per_step": None if target == "avr" else {
-            "max": float(I_a.max()), "mean": float(I_a.mean()),
-            "note": "QEMU -icount instruction counts, not cycles"}}
+    summary = {**common_summary(design, target, steps, seed, noise, trace),
+               "theorem_violations": int(sum(counts.values())), "violations_by_check": counts,
+               **link_and_timing_summary(target, trace, dev_u, dev_x, HIL_TRAJECTORY_TOL)}
     write_json(outdir / "summary.json", summary)
     log.write(event="end", samples=int(steps), theorem_violations=summary["theorem_violations"])
     log.close()
     files = {"log": log.path, "emulator_log": outdir / "emulator.log", "elf": elf,
              "summary": outdir / "summary.json"}
-    result = ScheduledHILResult(summary, X_a, XH_a, U_a, tuple(st), np.array(stg), L_a, UP_a,
-                                XP_a, I_a, files)
+    result = ScheduledHILResult(summary, X_a, XH_a, U_a, tuple(trace.status),
+                                np.array(trace.stage), L_a, UP_a, XP_a, I_a, files)
     if figures:
         files["figure"] = _figure(design, result, outdir / "hil-scheduled.png")
     return result

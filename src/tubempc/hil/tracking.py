@@ -31,18 +31,23 @@ from typing import Any
 import numpy as np
 
 from tubempc._json import write_json
-from tubempc.errors import CodegenError, DimensionError
-from tubempc.hil.link import Emulator, Faults, Link, build_firmware, missing_tools
+from tubempc.errors import DimensionError
+from tubempc.hil._lpv_loop import (
+    Sample,
+    check_run_arguments,
+    common_summary,
+    float32_start,
+    link_and_timing_summary,
+    run_lpv_loop,
+)
+from tubempc.hil.link import Faults, Link, build_firmware
 from tubempc.hil.protocol import Layout
-from tubempc.hil.runner import _Log, _log_attempts
-from tubempc.hil.scheduled import _convex, _weights
 from tubempc.tolerances import HIL_TRAJECTORY_TOL
 
 __all__ = ["run_hil_tracking", "TrackingHILResult", "TRACKING_CHECKS", "default_reference"]
 
 #: The checks of every sample (docs/theory.md, "Tracking"), by name.
 TRACKING_CHECKS = ("feasible", "error_in_St", "x_in_X", "u_in_U", "status_ok", "stage")
-_TICKS_PER_INSTRUCTION = 25.6  # QEMU mps2 SysTick under -icount shift=10 (codegen.build)
 
 
 @dataclass(frozen=True)
@@ -143,26 +148,12 @@ def run_hil_tracking(design: Any, target: str = "cortex-m4", out: str | Path = "
     from tubempc.tracking import TrackingController
     from tubempc.tracking.design import KIND_TRACKING
 
-    if getattr(design, "kind", None) != KIND_TRACKING:
-        raise DimensionError(f"run_hil_tracking needs a tracking-tube design; got kind "
-                             f"{getattr(design, 'kind', type(design).__name__)!r}")
-    missing = missing_tools(target)
-    if missing:
-        raise CodegenError(f"cannot run HIL on {target}: missing {', '.join(missing)} "
-                           "(install them with `make toolchains`)")
-    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
-        raise DimensionError(f"steps must be a positive integer; got {steps!r}")
-    if not (isinstance(noise, (int, float)) and np.isfinite(noise) and noise >= 0):
-        raise DimensionError(f"noise must be a finite number >= 0; got {noise!r}")
+    check_run_arguments(design, KIND_TRACKING, "run_hil_tracking", target, steps, noise)
     s = design.system
     if xhat0 is None:
         V1 = np.vstack([np.asarray(r.vertices) for r in design.stages[0].law.solution.regions])
-        start = V1[:, :s.nx].mean(axis=0)
-    else:
-        start = np.asarray(xhat0, float).reshape(-1)
-    if start.shape != (s.nx,):
-        raise DimensionError(f"xhat0 must have shape ({s.nx},); got {start.shape}")
-    start = start.astype(np.float32).astype(float)  # the firmware's float32 estimate
+        xhat0 = V1[:, :s.nx].mean(axis=0)
+    start = float32_start(xhat0, s.nx)
     if not design.feasible(start, 1):
         raise DimensionError(f"xhat0 = {start.tolist()}: the stage-1 problem is infeasible "
                              "there (not a feasible start)")
@@ -170,108 +161,64 @@ def run_hil_tracking(design: Any, target: str = "cortex-m4", out: str | Path = "
     outdir = Path(out)
     outdir.mkdir(parents=True, exist_ok=True)
     elf = build_firmware(design, outdir / "firmware", target)
-    rng = np.random.default_rng(seed)
-    W, V = (float(noise) * np.asarray(P.vertices, float) for P in (s.W, s.V))
-    E0 = np.asarray(design.initial_error.vertices, float)
-    x = start + _convex(rng, E0)
-    log = _Log(outdir / "hil-log.jsonl")
-    log.write(event="start", family=design.kind, target=target, steps=int(steps),
-              seed=int(seed), noise=float(noise), xhat0=start.tolist(), x0=x.tolist())
     N = design.n_stages
     counts = dict.fromkeys(TRACKING_CHECKS, 0)
-    xs, xh, us, st, stg, lams, ups, ins = [x], [start], [], [], [], [], [], []
     dev = {"u": 0.0, "xhat": 0.0}
-    link: Link | None = None
-    where: dict[str, Any] = {"k": -1, "logged": 0}
-    try:
-        with Emulator(elf, outdir / "emulator.log", target=target) as emu:
-            if on_connected is not None:
-                on_connected(emu)
-            link = Link(emu.sock, Layout(s.nx, s.nu, s.ny, s.n_vertices, design.n_reference),
-                        reply_timeout=reply_timeout, stall_timeout=stall_timeout,
-                        faults=faults, emulator=emu)
-            link.init(start)
-            n0 = _log_attempts(log, link, 0, design.kind, -1, where)
-            xhat = start
-            for k in range(int(steps)):
-                where["k"] = k
-                i = min(k + 1, N)
-                stage = design.stages[i - 1]
-                lam = _weights(rng, k, s.n_vertices)
-                y = np.tensordot(lam, s.C, axes=1) @ x + _convex(rng, V)
-                r = R[k]
-                rep = link.step(y, lam, r)
-                u = np.array(rep.u, dtype=float)
-                failed = [name for name, ok in (
-                    ("feasible", design.feasible(xhat, i)),
-                    ("error_in_St", stage.estimation_tube.contains(x - xhat)),
-                    ("x_in_X", s.X.contains(x)), ("u_in_U", s.U.contains(u)),
-                    ("status_ok", rep.status_name == "ok"), ("stage", rep.stage == i))
-                    if not ok]
-                for name in failed:
-                    counts[name] += 1
-                # the Python step from the firmware's estimate and stage (see the module doc)
-                ctrl = TrackingController(design, xhat, int(min(max(rep.stage, 1), N)))
-                y32 = y.astype(np.float32).astype(float)
-                u_py = ctrl.step(y32, lam, r)
-                scale = max(1.0, float(np.abs(np.concatenate([xhat, r])).max()))
-                dev["u"] = max(dev["u"], float(np.abs(u - u_py).max()) / scale)
-                dev["xhat"] = max(dev["xhat"],
-                                  float(np.abs(np.asarray(rep.xhat) - ctrl.xhat).max()) / scale)
-                n0 = _log_attempts(log, link, n0, design.kind, k, where)
-                log.write(event="sample", k=k, stage=int(rep.stage), x=x.tolist(),
-                          xhat=xhat.tolist(), y=y.tolist(), lam=lam.tolist(), r=r.tolist(),
-                          u=u.tolist(), status=rep.status_name, u_python=u_py.tolist(),
-                          xhat_next=rep.xhat.tolist(),
-                          instructions=rep.ticks / _TICKS_PER_INSTRUCTION, violations=failed)
-                x = (np.tensordot(lam, s.A, axes=1) @ x + np.tensordot(lam, s.B, axes=1) @ u
-                     + _convex(rng, W))
-                xhat = np.array(rep.xhat, dtype=float)
-                xs.append(x)
-                xh.append(xhat)
-                us.append(u)
-                st.append(rep.status_name)
-                stg.append(int(rep.stage))
-                lams.append(lam)
-                ups.append(u_py)
-                ins.append(rep.ticks / _TICKS_PER_INSTRUCTION)
-    except BaseException as exc:
-        if link is not None:
-            _log_attempts(log, link, where["logged"], design.kind, int(where["k"]))
-        log.write(event="error", type=type(exc).__name__, message=str(exc), k=where["k"])
-        log.close()
-        raise
+
+    def step(link: Link, k: int, x: np.ndarray, xhat: np.ndarray, y: np.ndarray,
+             lam: np.ndarray) -> Sample:
+        i = min(k + 1, N)
+        stage = design.stages[i - 1]
+        r = R[k]
+        rep = link.step(y, lam, r)
+        u = np.array(rep.u, dtype=float)
+        failed = [name for name, ok in (
+            ("feasible", design.feasible(xhat, i)),
+            ("error_in_St", stage.estimation_tube.contains(x - xhat)),
+            ("x_in_X", s.X.contains(x)), ("u_in_U", s.U.contains(u)),
+            ("status_ok", rep.status_name == "ok"), ("stage", rep.stage == i))
+            if not ok]
+        for name in failed:
+            counts[name] += 1
+        # the Python step from the firmware's estimate and stage (see the module doc)
+        ctrl = TrackingController(design, xhat, int(min(max(rep.stage, 1), N)))
+        y32 = y.astype(np.float32).astype(float)
+        u_py = ctrl.step(y32, lam, r)
+        scale = max(1.0, float(np.abs(np.concatenate([xhat, r])).max()))
+        dev["u"] = max(dev["u"], float(np.abs(u - u_py).max()) / scale)
+        dev["xhat"] = max(dev["xhat"],
+                          float(np.abs(np.asarray(rep.xhat) - ctrl.xhat).max()) / scale)
+        return Sample(rep, u, u_py, failed, inputs={"r": r.tolist()})
+
+    trace = run_lpv_loop(design, elf, outdir, target, steps=int(steps), seed=seed,
+                         noise=noise, start=start,
+                         layout=Layout(s.nx, s.nu, s.ny, s.n_vertices, design.n_reference),
+                         step=step, input_matrix=lambda lam: np.tensordot(lam, s.B, axes=1),
+                         faults=faults, reply_timeout=reply_timeout,
+                         stall_timeout=stall_timeout, on_connected=on_connected)
+    x, xhat, log = trace.x[-1], trace.xhat[-1], trace.log
     # the state the last step leads to must satisfy the theorem too
     last_i = min(int(steps) + 1, N)
     counts["feasible"] += int(not design.feasible(xhat, last_i))
     counts["error_in_St"] += int(not design.stages[last_i - 1].estimation_tube.contains(x - xhat))
     counts["x_in_X"] += int(not s.X.contains(x))
-    arrays = [np.array(a, dtype=float) for a in (xs, xh, us, lams, ups, ins)]
+    arrays = [np.array(a, dtype=float) for a in (trace.x, trace.xhat, trace.u, trace.lam,
+                                                 trace.u_python, trace.instructions)]
     for a in arrays:
         a.setflags(write=False)
     X_a, XH_a, U_a, L_a, UP_a, I_a = arrays
-    summary = {
-        "family": design.kind, "target": target, "samples": int(steps), "seed": int(seed),
-        "noise": float(noise), "stages": N,
-        "regions_per_stage": [int(st_.law.n_regions) for st_ in design.stages],
-        "plant": "the design's LPV model (w in W, v in V, lam on the simplex)",
-        "reference_levels": np.unique(R, axis=0).tolist(),
-        "theorem_violations": int(sum(counts.values())), "violations_by_check": counts,
-        "statuses": sorted(set(st)), "frames_sent": len(link.attempts),
-        "bad_frames_detected": int(link.firmware_rejected),
-        "max_deviation_u": dev["u"], "max_deviation_xhat": dev["xhat"],
-        "deviation_tolerance": HIL_TRAJECTORY_TOL,
-        "within_tolerance": bool(max(dev["u"], dev["xhat"]) <= HIL_TRAJECTORY_TOL),
-        "instructions_per_step": None if target == "avr" else {
-            "max": float(I_a.max()), "mean": float(I_a.mean()),
-            "note": "QEMU -icount instruction counts, not cycles"}}
+    summary = {**common_summary(design, target, steps, seed, noise, trace),
+               "reference_levels": np.unique(R, axis=0).tolist(),
+               "theorem_violations": int(sum(counts.values())), "violations_by_check": counts,
+               **link_and_timing_summary(target, trace, dev["u"], dev["xhat"],
+                                         HIL_TRAJECTORY_TOL)}
     write_json(outdir / "summary.json", summary)
     log.write(event="end", samples=int(steps), theorem_violations=summary["theorem_violations"])
     log.close()
     files = {"log": log.path, "emulator_log": outdir / "emulator.log", "elf": elf,
              "summary": outdir / "summary.json"}
-    result = TrackingHILResult(summary, X_a, XH_a, U_a, R.copy(), tuple(st), np.array(stg),
-                               L_a, UP_a, I_a, files)
+    result = TrackingHILResult(summary, X_a, XH_a, U_a, R.copy(), tuple(trace.status),
+                               np.array(trace.stage), L_a, UP_a, I_a, files)
     if figures:
         files["figure"] = _figure(design, result, outdir / "hil-tracking.png")
     return result
