@@ -153,7 +153,9 @@ def _common(mats: Sequence[np.ndarray], name: str) -> np.ndarray:
     if any(not np.array_equal(np.asarray(M, dtype=float), first) for M in mats[1:]):
         raise DimensionError(f"the scheduled family needs {name} the same at every vertex "
                              f"(docs/theory.md: with {name}(lam) varying, per-vertex inputs are "
-                             "not admissible); use OfflineTubeMPC")
+                             "not admissible); design for "
+                             "tubempc.scheduled.with_common_input(system) (one common B, the "
+                             "rest in W) or use OfflineTubeMPC")
     return first
 
 
