@@ -76,17 +76,24 @@ def run(args: argparse.Namespace) -> int:
                   realtime_factor=args.realtime, deadline_s=args.deadline,
                   stall_timeout=args.stall_timeout)
     s = res.summary
+    return _report(args, s, f"{s['case']} on {s['target']}: {s['samples']} samples, "
+                   f"{s['frames_sent']} frames, {s['bad_frames_detected']} bad frames detected, "
+                   f"{s['deadline_misses']} deadline misses, max deviation from the Python loop "
+                   f"{s['max_deviation_x']:.2e} (x) / {s['max_deviation_u']:.2e} (u), "
+                   f"{s['constraint_violations']} constraint violations; written to {args.out}",
+                   "constraint_violations")
+
+
+def _report(args: argparse.Namespace, summary: dict, line: str, violations: str) -> int:
+    """Print ``summary`` as JSON (``--json``) or ``line``; EXIT_OK when the firmware stayed
+    within the tolerance of the Python reference and ``summary[violations]`` is 0."""
     if args.json:
         from tubempc._json import dumps
 
-        print(dumps(s))
+        print(dumps(summary))
     else:
-        print(f"{s['case']} on {s['target']}: {s['samples']} samples, {s['frames_sent']} "
-              f"frames, {s['bad_frames_detected']} bad frames detected, "
-              f"{s['deadline_misses']} deadline misses, max deviation from the Python loop "
-              f"{s['max_deviation_x']:.2e} (x) / {s['max_deviation_u']:.2e} (u), "
-              f"{s['constraint_violations']} constraint violations; written to {args.out}")
-    ok = s["within_tolerance"] and s["constraint_violations"] == 0
+        print(line)
+    ok = summary["within_tolerance"] and summary[violations] == 0
     return EXIT_OK if ok else EXIT_VIOLATION
 
 
@@ -113,18 +120,12 @@ def _run_design(args: argparse.Namespace) -> int:
         res = run_hil_scheduled(design, args.target, args.out, steps=steps, seed=args.seed,
                                 stall_timeout=args.stall_timeout)
     s = res.summary
-    if args.json:
-        from tubempc._json import dumps
-
-        print(dumps(s))
-    else:
-        print(f"{s['family']} design on {s['target']}: {s['samples']} samples, "
-              f"{s['stages']} stages (regions per stage {s['regions_per_stage']}), "
-              f"{s['theorem_violations']} theorem violations, max deviation from the Python "
-              f"controller {s['max_deviation_u']:.2e} (u) / {s['max_deviation_xhat']:.2e} "
-              f"(xhat), statuses {s['statuses']}; written to {args.out}")
-    ok = s["within_tolerance"] and s["theorem_violations"] == 0
-    return EXIT_OK if ok else EXIT_VIOLATION
+    return _report(args, s, f"{s['family']} design on {s['target']}: {s['samples']} samples, "
+                   f"{s['stages']} stages (regions per stage {s['regions_per_stage']}), "
+                   f"{s['theorem_violations']} theorem violations, max deviation from the Python "
+                   f"controller {s['max_deviation_u']:.2e} (u) / {s['max_deviation_xhat']:.2e} "
+                   f"(xhat), statuses {s['statuses']}; written to {args.out}",
+                   "theorem_violations")
 
 
 def _reference(args: argparse.Namespace, design: Any, steps: int) -> Any:
