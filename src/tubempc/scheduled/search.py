@@ -71,6 +71,7 @@ from tubempc.scheduled.estimation import inflated, stationary_tube, transient_tu
 from tubempc.sets import Polytope, inclusion_margin
 from tubempc.synthesis import kalman_observer_gain
 from tubempc.tolerances import CERTIFICATE_MARGIN, LMI_STRICTNESS
+from tubempc.tubes.search import _NOISE_MIN, _largest_noise_scale, _noise_scaled
 
 __all__ = ["search_scheduled", "gain_candidates", "invariant_ellipsoid_gains"]
 
@@ -96,9 +97,6 @@ _SCREEN_TRANSIENT = 4
 _FINALISTS = 3
 #: offset that ranks every candidate whose starts are feasible above every one whose are not.
 _LEX = 1e6
-#: bisection steps of the noise scale of the diagnosis, and its smallest scale.
-_NOISE_STEPS = 6
-_NOISE_MIN = 2.0 ** -10
 #: how far along the design a failure got (the diagnosis reports the furthest).
 _DEPTH = {"E2": 0, "LMI": 0, "E0": 1, "E1": 1, "T1-X": 2, "RCI": 3, "F0": 4, "S1": 5}
 _LAW_DEPTH = 6
@@ -495,8 +493,6 @@ def _feasible_scale(system: Any, Q: np.ndarray, R: np.ndarray, X0: Polytope, X: 
     """Largest c (bisection on log c over [_NOISE_MIN, 1]) for which the synthesis on the
     system with W and V scaled by c certifies a candidate (the same candidates: the result is
     reproducible by designing at that scale)."""
-    from tubempc.tubes.search import _noise_scaled
-
     def ok(c: float) -> bool:
         say(f"scheduled synthesis diagnosis: trying W and V scaled by {c:.3g}")
         try:
@@ -506,13 +502,4 @@ def _feasible_scale(system: Any, Q: np.ndarray, R: np.ndarray, X0: Polytope, X: 
         except (InfeasibleDesignError, NotConvergedError):
             return False
 
-    if not ok(_NOISE_MIN):
-        return None
-    lo, hi = math.log2(_NOISE_MIN), 0.0
-    for _ in range(_NOISE_STEPS):
-        mid = 0.5 * (lo + hi)
-        if ok(2.0 ** mid):
-            lo = mid
-        else:
-            hi = mid
-    return float(2.0 ** lo)
+    return _largest_noise_scale(ok)

@@ -619,6 +619,14 @@ def _feasible_scale(search: _Search, system: LPVSystem, Q: ArrayLike, R: ArrayLi
                 continue
         return False
 
+    return _largest_noise_scale(ok)
+
+
+def _largest_noise_scale(ok: Callable[[float], bool]) -> float | None:
+    """The largest noise scale c in [_NOISE_MIN, 1] for which ``ok(c)`` (a design exists with W
+    and V scaled by c), to within one bisection on log2 c of _NOISE_STEPS steps: the scale
+    returned passed ``ok``; None when even _NOISE_MIN fails. Shared by the diagnoses of the
+    tube search here and of the scheduled search (:mod:`tubempc.scheduled.search`)."""
     if not ok(_NOISE_MIN):
         return None
     lo, hi = math.log2(_NOISE_MIN), 0.0
