@@ -27,6 +27,62 @@ def _ro(a: Any) -> np.ndarray:
     return a
 
 
+class _StageClock:
+    """The sizes and the stage clock every batch model shares (a mixin of the frozen model
+    dataclasses; it adds no fields): ``A (J, n, n)``, ``C (J, p, n)`` and ``stages``. The input
+    size is each model's own (per-vertex ``B`` or a common one)."""
+
+    A: np.ndarray
+    C: np.ndarray
+    stages: tuple[Any, ...]
+
+    @property
+    def nx(self) -> int:
+        return int(self.A.shape[1])
+
+    @property
+    def ny(self) -> int:
+        return int(self.C.shape[1])
+
+    @property
+    def J(self) -> int:
+        return int(self.A.shape[0])
+
+    @property
+    def N(self) -> int:
+        return len(self.stages)
+
+    def stage(self, k: int) -> int:
+        """The 1-based stage i_k = min(k + 1, N) of step k (docs/theory.md: the stage index is
+        time)."""
+        return min(k + 1, self.N)
+
+
+def _require(design: Any, attrs: tuple[str, ...], what: str) -> None:
+    for attr in attrs:
+        if not hasattr(design, attr):
+            raise DimensionError(f"design must be a {what}; {type(design).__name__} "
+                                 f"has no .{attr}")
+
+
+def _shared_arrays(design: Any, n: int, m: int, p: int) -> dict[str, Any]:
+    """The fields every batch model reads the same way: the normalised X, U, W, V, the vertices
+    of W and V, the safe input, Q, R, the initial error set and the design itself (its stages
+    checked non-empty)."""
+    sysm = design.system
+    if not design.stages:
+        raise DimensionError("design.stages is empty: a design has at least one stage")
+    safe = _ro(np.asarray(design.safe_input, dtype=float).reshape(-1))
+    if safe.shape != (m,):
+        raise DimensionError(f"design.safe_input must have shape ({m},); got {safe.shape}")
+    return dict(X=hrep(sysm.X, "system.X", n), U=hrep(sysm.U, "system.U", m),
+                W=hrep(sysm.W, "system.W", n), V=hrep(sysm.V, "system.V", p),
+                W_vertices=vertices_of(sysm.W, "system.W", n),
+                V_vertices=vertices_of(sysm.V, "system.V", p), safe=safe, Q=_ro(design.Q),
+                R=_ro(np.atleast_2d(design.R)), initial_error=design.initial_error,
+                design=design)
+
+
 @dataclass(frozen=True)
 class StageArrays:
     """Stage i of the design: gains, normalised tubes and its law (docs/theory.md, "Stages")."""
@@ -39,7 +95,7 @@ class StageArrays:
 
 
 @dataclass(frozen=True)
-class BatchModel:
+class BatchModel(_StageClock):
     """Everything the vectorised closed loop reads from a design (all arrays read-only).
 
     ``A (J, n, n)``, ``B (J, n, m)``, ``C (J, p, n)`` are the LPV vertices; ``Abar``, ``Bbar``
@@ -67,29 +123,8 @@ class BatchModel:
     design: Any
 
     @property
-    def nx(self) -> int:
-        return int(self.A.shape[1])
-
-    @property
     def nu(self) -> int:
         return int(self.B.shape[2])
-
-    @property
-    def ny(self) -> int:
-        return int(self.C.shape[1])
-
-    @property
-    def J(self) -> int:
-        return int(self.A.shape[0])
-
-    @property
-    def N(self) -> int:
-        return len(self.stages)
-
-    def stage(self, k: int) -> int:
-        """The 1-based stage i_k = min(k + 1, N) of step k (docs/theory.md: the stage index is
-        time)."""
-        return min(k + 1, self.N)
 
 
 def batch_model(design: Any) -> Any:
@@ -106,18 +141,15 @@ def batch_model(design: Any) -> Any:
     family = _FAMILY_MODELS.get(str(getattr(design, "kind", "")))
     if family is not None:
         return family(design)
-    for attr in ("system", "stages", "safe_input", "Q", "R", "initial_error"):
-        if not hasattr(design, attr):
-            raise DimensionError(f"design must be a tubempc Design; {type(design).__name__} "
-                                 f"has no .{attr}")
+    _require(design, ("system", "stages", "safe_input", "Q", "R", "initial_error"),
+             "tubempc Design")
     sysm = design.system
     A, B, C = (_ro(getattr(sysm, m)) for m in ("A", "B", "C"))
     if A.ndim != 3 or B.ndim != 3 or C.ndim != 3:
         raise DimensionError(f"design.system vertex stacks must be 3-D; got A {A.shape}, "
                              f"B {B.shape}, C {C.shape}")
     n, m, p = A.shape[1], B.shape[2], C.shape[1]
-    if not design.stages:
-        raise DimensionError("design.stages is empty: a design has at least one stage")
+    shared = _shared_arrays(design, n, m, p)
     stages = []
     for i, st in enumerate(design.stages):
         L = _ro(st.L).reshape(n, p) if np.size(st.L) == n * p else None
@@ -131,17 +163,8 @@ def batch_model(design: Any) -> Any:
                                   St=hrep(st.estimation_tube, f"stages[{i}].estimation_tube", n),
                                   Sb=hrep(st.control_tube, f"stages[{i}].control_tube", n),
                                   law=st.law))
-    safe = _ro(np.asarray(design.safe_input, dtype=float).reshape(-1))
-    if safe.shape != (m,):
-        raise DimensionError(f"design.safe_input must have shape ({m},); got {safe.shape}")
-    return BatchModel(
-        A=A, B=B, C=C, Abar=_ro(sysm.A_nominal), Bbar=_ro(sysm.B_nominal),
-        X=hrep(sysm.X, "system.X", n), U=hrep(sysm.U, "system.U", m),
-        W=hrep(sysm.W, "system.W", n), V=hrep(sysm.V, "system.V", p),
-        W_vertices=vertices_of(sysm.W, "system.W", n),
-        V_vertices=vertices_of(sysm.V, "system.V", p),
-        stages=tuple(stages), safe=safe, Q=_ro(design.Q), R=_ro(np.atleast_2d(design.R)),
-        initial_error=design.initial_error, design=design)
+    return BatchModel(A=A, B=B, C=C, Abar=_ro(sysm.A_nominal), Bbar=_ro(sysm.B_nominal),
+                      stages=tuple(stages), **shared)
 
 
 def _scheduled_model(design: Any) -> Any:

@@ -27,10 +27,9 @@ from typing import Any
 
 import numpy as np
 
-from tubempc._validation import as_matrix
 from tubempc.errors import DimensionError
-from tubempc.sim._sets import HRep, hrep, vertices_of
-from tubempc.sim.campaign.model import evaluate_law
+from tubempc.sim._sets import HRep, hrep
+from tubempc.sim.campaign.model import _require, _ro, _shared_arrays, _StageClock, evaluate_law
 from tubempc.tolerances import SIM_FLAG_TOL
 
 __all__ = ["ScheduledBatchModel", "ScheduledStageArrays", "scheduled_batch_model",
@@ -38,12 +37,6 @@ __all__ = ["ScheduledBatchModel", "ScheduledStageArrays", "scheduled_batch_model
 
 #: The design kind this module runs (tubempc.scheduled.KIND_SCHEDULED).
 KIND = "scheduled-tube"
-
-
-def _ro(a: Any) -> np.ndarray:
-    a = np.array(a, dtype=float)
-    a.setflags(write=False)
-    return a
 
 
 @dataclass(frozen=True)
@@ -56,7 +49,7 @@ class ScheduledStageArrays:
 
 
 @dataclass(frozen=True)
-class ScheduledBatchModel:
+class ScheduledBatchModel(_StageClock):
     """What the vectorised scheduled loop reads from a scheduled design (arrays read-only).
 
     ``A (J, n, n)``, ``C (J, p, n)`` the vertices, ``B (n, m)`` the common input matrix,
@@ -83,28 +76,8 @@ class ScheduledBatchModel:
     kind: str = KIND
 
     @property
-    def nx(self) -> int:
-        return int(self.A.shape[1])
-
-    @property
     def nu(self) -> int:
         return int(self.B.shape[1])
-
-    @property
-    def ny(self) -> int:
-        return int(self.C.shape[1])
-
-    @property
-    def J(self) -> int:
-        return int(self.A.shape[0])
-
-    @property
-    def N(self) -> int:
-        return len(self.stages)
-
-    def stage(self, k: int) -> int:
-        """The 1-based stage i_k = min(k + 1, N) of step k."""
-        return min(k + 1, self.N)
 
     @property
     def start_set(self) -> Any:
@@ -120,33 +93,20 @@ def scheduled_batch_model(design: Any) -> ScheduledBatchModel:
     DimensionError
         If ``design`` is not a scheduled design or its shapes do not fit.
     """
-    for attr in ("system", "stages", "observer_gains", "safe_input", "Q", "R",
-                 "initial_error"):
-        if not hasattr(design, attr):
-            raise DimensionError(f"design must be a scheduled tubempc design; "
-                                 f"{type(design).__name__} has no .{attr}")
+    _require(design, ("system", "stages", "observer_gains", "safe_input", "Q", "R",
+                      "initial_error"), "scheduled tubempc design")
     sysm = design.system
     A, B, C = (_ro(getattr(sysm, m)) for m in ("A", "B", "C"))
     n, m, p, J = A.shape[1], B.shape[2], C.shape[1], A.shape[0]
     L = _ro(design.observer_gains)
     if L.shape != (J, n, p):
         raise DimensionError(f"design.observer_gains must be ({J}, {n}, {p}); got {L.shape}")
-    if not design.stages:
-        raise DimensionError("design.stages is empty: a design has at least one stage")
+    shared = _shared_arrays(design, n, m, p)
     stages = tuple(ScheduledStageArrays(
         St=hrep(st.estimation_tube, f"stages[{i}].estimation_tube", n),
         D=hrep(st.domain, f"stages[{i}].domain", n), law=st.law)
         for i, st in enumerate(design.stages))
-    safe = _ro(np.asarray(design.safe_input, dtype=float).reshape(-1))
-    if safe.shape != (m,):
-        raise DimensionError(f"design.safe_input must have shape ({m},); got {safe.shape}")
-    return ScheduledBatchModel(
-        A=A, B=_ro(B[0]), C=C, L=L, X=hrep(sysm.X, "system.X", n),
-        U=hrep(sysm.U, "system.U", m), W=hrep(sysm.W, "system.W", n),
-        V=hrep(sysm.V, "system.V", p), W_vertices=vertices_of(sysm.W, "system.W", n),
-        V_vertices=vertices_of(sysm.V, "system.V", p), stages=stages, safe=safe,
-        Q=_ro(design.Q), R=_ro(np.atleast_2d(design.R)), initial_error=design.initial_error,
-        design=design)
+    return ScheduledBatchModel(A=A, B=_ro(B[0]), C=C, L=L, stages=stages, **shared)
 
 
 def _vertex_inputs(model: ScheduledBatchModel, stage: int, points: np.ndarray
@@ -167,53 +127,23 @@ def simulate_scheduled_batch(model: ScheduledBatchModel, x0: Any, xhat0: Any, st
     scheduled design. The samplers see ``BatchStep.u`` and ``ubar0`` as NaN and ``xbar0`` as
     0: the input is chosen after lam is measured, so it is not known when they pick."""
     from tubempc.sim.campaign.vectorized import (
-        CONDITIONS,
-        MARGIN_CONDITIONS,
-        BatchResult,
         BatchStep,
-        _check_plant,
+        _batch_arguments,
         _plant_output,
         _plant_step,
-        _quad,
         _sample,
+        _Tally,
     )
 
     n, m = model.nx, model.nu
-    x = as_matrix(x0, "x0", (None, n)).copy()
+    x, xhat, steps, tol, rng = _batch_arguments(model, x0, xhat0, steps, sampler, plant, tol,
+                                                rng)
     R = x.shape[0]
-    xhat = as_matrix(xhat0, "xhat0", (R, n)).copy()
-    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
-        raise DimensionError(f"steps must be a non-negative integer; got {steps!r}")
-    if not callable(getattr(sampler, "sample", None)):
-        raise DimensionError(f"sampler must have sample(k, step, rng); got "
-                             f"{type(sampler).__name__}")
-    if plant is not None:
-        _check_plant(plant, model)
-    tol = float(tol)
-    if not np.isfinite(tol) or tol < 0.0:
-        raise DimensionError(f"tol must be finite and >= 0; got {tol}")
-    if not isinstance(rng, np.random.Generator):
-        rng = np.random.default_rng(rng)
-    steps = int(steps)
-    x_init, xhat_init = x.copy(), xhat.copy()
-    active = np.ones(R, dtype=bool)
-    n_steps = np.zeros(R, dtype=np.int64)
-    viol = np.zeros((R, len(CONDITIONS)), dtype=np.int64)
-    worst = np.full((R, len(MARGIN_CONDITIONS)), -np.inf)
-    first = np.full(R, -1, dtype=np.int64)
-    adm = np.full(R, -np.inf)
-    true_cost = np.zeros(R)
-    rec: dict[str, list[np.ndarray]] | None = None
-    if record:
-        rec = {key: [] for key in ("x", "xhat", "xbar", "ubar", "u", "y", "lam", "w", "v",
-                                   "x_margin", "u_margin", "estimation_margin",
-                                   "control_margin", "feasible", "active")}
-        rec["x"].append(x.copy())
-        rec["xhat"].append(xhat.copy())
+    tally = _Tally(x, xhat, record)
     previous = None
     zeros_x, nan_u = np.zeros((R, n)), np.full((R, m), np.nan)
     for k in range(steps):
-        if not active.any():
+        if not tally.active.any():
             break
         i = model.stage(k)
         st = model.stages[i - 1]
@@ -242,50 +172,16 @@ def simulate_scheduled_batch(model: ScheduledBatchModel, x0: Any, xhat0: Any, st
         em = st.St.margins(x - xhat)
         cm = np.where(feas, st.D.margins(xhat), np.inf)  # no law value: a violation
         margins = np.stack([xm, um, em, cm], axis=1)
-        bad = np.concatenate([margins > tol, ~feas[:, None],
-                              np.zeros((R, 1), dtype=bool)], axis=1)
-        act = active
-        viol[act] += bad[act]
-        worst[act] = np.maximum(worst[act], margins[act])
-        newly = act & bad.any(axis=1) & (first < 0)
-        first[newly] = k
-        adm[act] = np.maximum(adm[act], np.maximum(model.W.margins(w), model.V.margins(v))[act])
-        true_cost[act] += (_quad(x, model.Q) + _quad(u, model.R))[act]
-        n_steps[act] += 1
-        if rec is not None:
-            xbar = np.where(feas[:, None], zeros_x, np.nan)
-            ubar = np.where(feas[:, None], u, np.nan)
-            for key, val in (("xbar", xbar), ("ubar", ubar), ("u", u), ("y", y),
-                             ("lam", lam), ("w", w), ("v", v), ("x_margin", -xm),
-                             ("u_margin", -um), ("estimation_margin", -em),
-                             ("control_margin", np.where(feas, -cm, np.nan)),
-                             ("feasible", feas), ("active", act.copy())):
-                rec[key].append(val)
-        x = np.where(act[:, None], x_next, x)
-        xhat = np.where(act[:, None], xhat_next, xhat)
-        if rec is not None:
-            rec["x"].append(x.copy())
-            rec["xhat"].append(xhat.copy())
+        recorded = None if tally.rec is None else {
+            "xbar": np.where(feas[:, None], zeros_x, np.nan),
+            "ubar": np.where(feas[:, None], u, np.nan), "u": u, "y": y, "lam": lam, "w": w,
+            "v": v, "x_margin": -xm, "u_margin": -um, "estimation_margin": -em,
+            "control_margin": np.where(feas, -cm, np.nan), "feasible": feas}
+        x, xhat = tally.step(k, model, margins, feas, w, v, x, u, x_next, xhat, xhat_next, tol,
+                             recorded)
         previous = (lam, w, v)
-        active = act & feas
 
-    xm_end = model.X.margins(x)
-    bad_end = xm_end > tol
-    viol[:, 0] += bad_end
-    worst[:, 0] = np.maximum(worst[:, 0], xm_end)
-    first[bad_end & (first < 0)] = n_steps[bad_end & (first < 0)]
-    traj = None
-    if rec is not None:
-        rec["x_margin"].append(-xm_end)
-        traj = {}
-        for key, vals in rec.items():
-            arr = np.array(vals) if vals else np.zeros((0, R))
-            arr.setflags(write=False)
-            traj[key] = arr
-    return BatchResult(steps=steps, n_steps=n_steps, violations=viol, worst_margin=-worst,
-                       first_violation=first, admissible_margin=-adm,
-                       nominal_cost=np.full(R, np.nan), true_cost=true_cost, x0=x_init,
-                       xhat0=xhat_init, tol=tol, trajectories=traj)
+    return tally.result(model, x, steps, tol, np.full(R, np.nan))
 
 
 def scheduled_adversary_choice(k: int, step: Any) -> tuple[np.ndarray, np.ndarray,

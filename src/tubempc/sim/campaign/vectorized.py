@@ -168,6 +168,112 @@ def _sample(sampler: Any, k: int, step: BatchStep, rng: np.random.Generator, R: 
     return arrs[0], arrs[1], arrs[2]
 
 
+_RECORDED = ("x", "xhat", "xbar", "ubar", "u", "y", "lam", "w", "v", "x_margin", "u_margin",
+             "estimation_margin", "control_margin", "feasible", "active")
+
+
+def _batch_arguments(model: Any, x0: Any, xhat0: Any, steps: Any, sampler: Any, plant: Any,
+                     tol: Any, rng: Any) -> tuple[np.ndarray, np.ndarray, int, float,
+                                                  np.random.Generator]:
+    """The checked arguments of a batch loop (both :func:`simulate_batch` and the scheduled
+    loop): copies of ``x0 (R, n)`` and ``xhat0 (R, n)``, ``steps``, ``tol`` and a generator."""
+    n = model.nx
+    x = as_matrix(x0, "x0", (None, n)).copy()
+    xhat = as_matrix(xhat0, "xhat0", (x.shape[0], n)).copy()
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
+        raise DimensionError(f"steps must be a non-negative integer; got {steps!r}")
+    if not callable(getattr(sampler, "sample", None)):
+        raise DimensionError(f"sampler must have sample(k, step, rng); got "
+                             f"{type(sampler).__name__}")
+    if plant is not None:
+        _check_plant(plant, model)
+    tol = float(tol)
+    if not np.isfinite(tol) or tol < 0.0:
+        raise DimensionError(f"tol must be finite and >= 0; got {tol}")
+    if not isinstance(rng, np.random.Generator):
+        rng = np.random.default_rng(rng)
+    return x, xhat, int(steps), tol, rng
+
+
+class _Tally:
+    """The per-run accounts of a batch loop, the same for every design family: violation
+    counts, worst margins, first violation, admissibility, true cost, steps run, the
+    ``stop_on_failure`` activity and (``record``) the trajectories; :meth:`result` closes them
+    into a :class:`BatchResult`."""
+
+    def __init__(self, x: np.ndarray, xhat: np.ndarray, record: bool) -> None:
+        R = x.shape[0]
+        self.x_init, self.xhat_init = x.copy(), xhat.copy()
+        self.active = np.ones(R, dtype=bool)
+        self.n_steps = np.zeros(R, dtype=np.int64)
+        self.viol = np.zeros((R, len(CONDITIONS)), dtype=np.int64)
+        self.worst = np.full((R, len(MARGIN_CONDITIONS)), -np.inf)
+        self.first = np.full(R, -1, dtype=np.int64)
+        self.adm = np.full(R, -np.inf)
+        self.true_cost = np.zeros(R)
+        self.rec: dict[str, list[np.ndarray]] | None = None
+        if record:
+            self.rec = {key: [] for key in _RECORDED}
+            self.rec["x"].append(x.copy())
+            self.rec["xhat"].append(xhat.copy())
+
+    def step(self, k: int, model: Any, margins: np.ndarray, feas: np.ndarray, w: np.ndarray,
+             v: np.ndarray, x: np.ndarray, u: np.ndarray, x_next: np.ndarray,
+             xhat: np.ndarray, xhat_next: np.ndarray, tol: float,
+             recorded: dict[str, np.ndarray] | None) -> tuple[np.ndarray, np.ndarray]:
+        """Account step ``k`` of the runs still active (``margins (R, 4)`` in the depth sign
+        of :data:`MARGIN_CONDITIONS`, ``feas (R,)``), record it, and return the next
+        ``(x, xhat)`` (unchanged for runs that stopped); a run infeasible at step k stops after
+        it. ``recorded``: this step's values of the recorded keys but x, xhat and active."""
+        R = x.shape[0]
+        bad = np.concatenate([margins > tol, ~feas[:, None], np.zeros((R, 1), dtype=bool)],
+                             axis=1)
+        act = self.active
+        self.viol[act] += bad[act]
+        self.worst[act] = np.maximum(self.worst[act], margins[act])
+        newly = act & bad.any(axis=1) & (self.first < 0)
+        self.first[newly] = k
+        self.adm[act] = np.maximum(self.adm[act],
+                                   np.maximum(model.W.margins(w), model.V.margins(v))[act])
+        self.true_cost[act] += (_quad(x, model.Q) + _quad(u, model.R))[act]
+        self.n_steps[act] += 1
+        if self.rec is not None and recorded is not None:
+            for key, val in recorded.items():
+                self.rec[key].append(val)
+            self.rec["active"].append(act.copy())
+        x = np.where(act[:, None], x_next, x)
+        xhat = np.where(act[:, None], xhat_next, xhat)
+        if self.rec is not None:
+            self.rec["x"].append(x.copy())
+            self.rec["xhat"].append(xhat.copy())
+        self.active = act & feas                   # stop_on_failure: the failed step counts
+        return x, xhat
+
+    def result(self, model: Any, x: np.ndarray, steps: int, tol: float,
+               nominal_cost: np.ndarray) -> BatchResult:
+        """The :class:`BatchResult`, with x_in_X measured on the final state of every run too
+        (T + 1 states)."""
+        R = x.shape[0]
+        xm_end = model.X.margins(x)
+        bad_end = xm_end > tol
+        self.viol[:, 0] += bad_end
+        self.worst[:, 0] = np.maximum(self.worst[:, 0], xm_end)
+        self.first[bad_end & (self.first < 0)] = self.n_steps[bad_end & (self.first < 0)]
+        traj = None
+        if self.rec is not None:
+            self.rec["x_margin"].append(-xm_end)
+            traj = {}
+            for key, vals in self.rec.items():
+                arr = np.array(vals) if vals else np.zeros((0, R))
+                arr.setflags(write=False)
+                traj[key] = arr
+        return BatchResult(steps=steps, n_steps=self.n_steps, violations=self.viol,
+                           worst_margin=-self.worst, first_violation=self.first,
+                           admissible_margin=-self.adm, nominal_cost=nominal_cost,
+                           true_cost=self.true_cost, x0=self.x_init, xhat0=self.xhat_init,
+                           tol=tol, trajectories=traj)
+
+
 def simulate_batch(design: Any, x0: Any, xhat0: Any, steps: int, sampler: Any, *,
                    rng: np.random.Generator | int | None = None, plant: Any = None,
                    record: bool = False, tol: float = SIM_FLAG_TOL) -> BatchResult:
@@ -222,42 +328,14 @@ def simulate_batch(design: Any, x0: Any, xhat0: Any, steps: int, sampler: Any, *
         return simulate_scheduled_batch(model, x0, xhat0, steps, sampler, rng=rng,
                                         plant=plant, record=record, tol=tol)
     n, m = model.nx, model.nu
-    x = as_matrix(x0, "x0", (None, n)).copy()
+    x, xhat, steps, tol, rng = _batch_arguments(model, x0, xhat0, steps, sampler, plant, tol,
+                                                rng)
     R = x.shape[0]
-    xhat = as_matrix(xhat0, "xhat0", (R, n)).copy()
-    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
-        raise DimensionError(f"steps must be a non-negative integer; got {steps!r}")
-    if not callable(getattr(sampler, "sample", None)):
-        raise DimensionError(f"sampler must have sample(k, step, rng); got "
-                             f"{type(sampler).__name__}")
-    if plant is not None:
-        _check_plant(plant, model)
-    tol = float(tol)
-    if not np.isfinite(tol) or tol < 0.0:
-        raise DimensionError(f"tol must be finite and >= 0; got {tol}")
-    if not isinstance(rng, np.random.Generator):
-        rng = np.random.default_rng(rng)
-    steps = int(steps)
-    x_init, xhat_init = x.copy(), xhat.copy()
-
-    active = np.ones(R, dtype=bool)
-    n_steps = np.zeros(R, dtype=np.int64)
-    viol = np.zeros((R, len(CONDITIONS)), dtype=np.int64)
-    worst = np.full((R, len(MARGIN_CONDITIONS)), -np.inf)
-    first = np.full(R, -1, dtype=np.int64)
-    adm = np.full(R, -np.inf)
+    tally = _Tally(x, xhat, record)
     nominal_cost = np.zeros(R)
-    true_cost = np.zeros(R)
-    rec: dict[str, list[np.ndarray]] | None = None
-    if record:
-        rec = {key: [] for key in ("x", "xhat", "xbar", "ubar", "u", "y", "lam", "w", "v",
-                                   "x_margin", "u_margin", "estimation_margin",
-                                   "control_margin", "feasible", "active")}
-        rec["x"].append(x.copy())
-        rec["xhat"].append(xhat.copy())
     previous = None
     for k in range(steps):
-        if not active.any():
+        if not tally.active.any():
             break
         i = model.stage(k)
         st = model.stages[i - 1]
@@ -284,47 +362,14 @@ def simulate_batch(design: Any, x0: Any, xhat0: Any, steps: int, sampler: Any, *
         em = st.St.margins(x - xhat)
         cm = st.Sb.margins(xhat - xbar0)          # NaN where infeasible: a violation
         margins = np.stack([xm, um, em, np.where(np.isnan(cm), np.inf, cm)], axis=1)
-        bad = np.concatenate([margins > tol, ~feas[:, None],
-                              np.zeros((R, 1), dtype=bool)], axis=1)
-        act = active
-        viol[act] += bad[act]
-        worst[act] = np.maximum(worst[act], margins[act])
-        newly = act & bad.any(axis=1) & (first < 0)
-        first[newly] = k
-        adm[act] = np.maximum(adm[act], np.maximum(model.W.margins(w), model.V.margins(v))[act])
+        act = tally.active
         nominal_cost[act] += (_quad(xbar0, model.Q) + _quad(ubar0, model.R))[act]
-        true_cost[act] += (_quad(x, model.Q) + _quad(u, model.R))[act]
-        n_steps[act] += 1
-        if rec is not None:
-            for key, val in (("xbar", xbar0), ("ubar", ubar0), ("u", u), ("y", y),
-                             ("lam", lam), ("w", w), ("v", v), ("x_margin", -xm),
-                             ("u_margin", -um), ("estimation_margin", -em),
-                             ("control_margin", -cm), ("feasible", feas),
-                             ("active", act.copy())):
-                rec[key].append(val)
-        x = np.where(act[:, None], x_next, x)
-        xhat = np.where(act[:, None], xhat_next, xhat)
-        if rec is not None:
-            rec["x"].append(x.copy())
-            rec["xhat"].append(xhat.copy())
+        recorded = None if tally.rec is None else {
+            "xbar": xbar0, "ubar": ubar0, "u": u, "y": y, "lam": lam, "w": w, "v": v,
+            "x_margin": -xm, "u_margin": -um, "estimation_margin": -em,
+            "control_margin": -cm, "feasible": feas}
+        x, xhat = tally.step(k, model, margins, feas, w, v, x, u, x_next, xhat, xhat_next, tol,
+                             recorded)
         previous = (lam, w, v)
-        active = act & feas                        # stop_on_failure: the failed step counts
 
-    # x_in_X is measured on the T + 1 states: the final state of every run too.
-    xm_end = model.X.margins(x)
-    bad_end = xm_end > tol
-    viol[:, 0] += bad_end
-    worst[:, 0] = np.maximum(worst[:, 0], xm_end)
-    first[bad_end & (first < 0)] = n_steps[bad_end & (first < 0)]
-    traj = None
-    if rec is not None:
-        rec["x_margin"].append(-xm_end)
-        traj = {}
-        for key, vals in rec.items():
-            arr = np.array(vals) if vals else np.zeros((0, R))
-            arr.setflags(write=False)
-            traj[key] = arr
-    return BatchResult(steps=steps, n_steps=n_steps, violations=viol, worst_margin=-worst,
-                       first_violation=first, admissible_margin=-adm,
-                       nominal_cost=nominal_cost, true_cost=true_cost, x0=x_init,
-                       xhat0=xhat_init, tol=tol, trajectories=traj)
+    return tally.result(model, x, steps, tol, nominal_cost)
