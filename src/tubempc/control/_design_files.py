@@ -31,7 +31,8 @@ from tubempc.sets import Polytope
 __all__ = ["FORMAT_NAME", "FORMAT_VERSION", "MIN_FORMAT_VERSION", "SHA_KEY", "PackedArrays",
            "content_sha256", "json_design_path", "put_polytope", "get_polytope", "put_system",
            "get_system", "certificate_records", "pack_arrays", "write_design_files",
-           "parse_design_json", "check_design_meta", "read_design_arrays"]
+           "parse_design_json", "check_design_meta", "read_design_arrays", "read_family_design",
+           "stage_law_arrays"]
 
 FORMAT_NAME = "tubempc-design"
 FORMAT_VERSION = 2
@@ -206,3 +207,28 @@ def read_design_arrays(path: Path, meta: dict[str, Any]) -> dict[str, np.ndarray
             return {k: z[k] for k in z.files}
     except (OSError, ValueError) as exc:  # matches its checksum, yet not an npz
         raise DesignFileError(f"{npz_path.name} is corrupt: {exc}") from exc
+
+
+def read_family_design(path: Path, kind: str, family: str, *, min_version: int
+                       ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """The checked meta and arrays of a design file of one family (``kind``, named ``family``
+    in the error): format, kind, version from ``min_version``, content and arrays checksums.
+
+    Raises
+    ------
+    DesignFileError
+        As :func:`parse_design_json`, :func:`check_design_meta` and
+        :func:`read_design_arrays`, or when the file records another kind.
+    """
+    meta = parse_design_json(path)
+    if meta.get("kind") != kind:
+        raise DesignFileError(f"{path} is not a tubempc {family} design (kind "
+                              f"{meta.get('kind')!r})")
+    check_design_meta(path, meta, min_version=min_version)
+    return meta, read_design_arrays(path, meta)
+
+
+def stage_law_arrays(arrays: dict[str, np.ndarray], stage: int) -> dict[str, np.ndarray]:
+    """The arrays a stage's law was saved as (``stage<i>/law/<key>``), by ``<key>``."""
+    prefix = f"stage{stage}/law/"
+    return {k[len(prefix):]: v for k, v in arrays.items() if k.startswith(prefix)}

@@ -32,6 +32,7 @@ from tubempc.control._design_files import (
     put_polytope,
     put_system,
     read_design_arrays,
+    stage_law_arrays,
     write_design_files,
 )
 from tubempc.errors import DesignFileError, TubeMPCError
@@ -150,8 +151,7 @@ def load_design(path: Path) -> Any:
         system = get_system(arrays)
         stages = []
         for i, st_meta in enumerate(meta["stages"], start=1):
-            prefix = f"stage{i}/law/"
-            law_arrays = {k[len(prefix):]: v for k, v in arrays.items() if k.startswith(prefix)}
+            law_arrays = stage_law_arrays(arrays, i)
             law_cls = laws[st_meta["law"]]
             stages.append(DesignStage(
                 L=arrays[f"stage{i}/L"], K=arrays[f"stage{i}/K"],

@@ -16,15 +16,14 @@ from tubempc.control._design_files import (
     FORMAT_NAME,
     FORMAT_VERSION,
     certificate_records,
-    check_design_meta,
     get_polytope,
     get_system,
     json_design_path,
     pack_arrays,
-    parse_design_json,
     put_polytope,
     put_system,
-    read_design_arrays,
+    read_family_design,
+    stage_law_arrays,
     write_design_files,
 )
 from tubempc.control.laws import ExplicitLaw
@@ -77,21 +76,14 @@ def load_scheduled(path: str | Path) -> Any:
     from tubempc.scheduled.design import KIND_SCHEDULED, ScheduledDesign, ScheduledStage
 
     path = Path(path)
-    meta = parse_design_json(path)
-    if meta.get("kind") != KIND_SCHEDULED:
-        raise DesignFileError(f"{path} is not a scheduled tubempc design (kind "
-                              f"{meta.get('kind')!r})")
-    check_design_meta(path, meta, min_version=_FIRST_VERSION)
-    a = read_design_arrays(path, meta)
+    meta, a = read_family_design(path, KIND_SCHEDULED, "scheduled", min_version=_FIRST_VERSION)
     try:
         system = get_system(a)
         St, L = get_polytope(a, "estimation_tube"), np.array(a["observer_gains"])
         L.setflags(write=False)
         stages = []
         for i in range(1, len(meta["stages"]) + 1):
-            prefix = f"stage{i}/law/"
-            law = ExplicitLaw.from_arrays({k[len(prefix):]: v for k, v in a.items()
-                                           if k.startswith(prefix)})
+            law = ExplicitLaw.from_arrays(stage_law_arrays(a, i))
             stages.append(ScheduledStage(
                 index=i, domain=get_polytope(a, f"stage{i}/domain"),
                 law_domain=get_polytope(a, f"stage{i}/law_domain"), law=law,
