@@ -2,14 +2,20 @@
 
 from __future__ import annotations
 
-import subprocess
-
 import numpy as np
 import pytest
 
 from tubempc.codegen.build import build, run_loop
 
-from ._codegen_helpers import DU_TOL, near_boundary, needs, python_u
+from ._codegen_helpers import (
+    DU_TOL,
+    assert_fuzz_matches,
+    near_boundary,
+    needs,
+    python_u,
+    run_fuzz,
+    sanitized_loop_raw,
+)
 
 PRECISIONS = ["float32", "float64"]
 LAYOUTS = ["regions", "domain"]
@@ -147,22 +153,9 @@ def test_sanitizer_fuzz_build_agrees_with_the_ctypes_build(exported, firmware, p
     bdir = build(res.outdir, "sanitize")
     dt = fw.dtype
     recs = _records(np.random.default_rng(11), 3000, dt)
-    proc = subprocess.run([str(bdir.resolve() / "fuzz")], input=recs.tobytes(),
-                          capture_output=True, timeout=120, check=False)
-    assert proc.returncode == 0, proc.stderr.decode()[-2000:]
-    assert b"runtime error" not in proc.stderr and b"AddressSanitizer" not in proc.stderr
-    lines = proc.stdout.decode().splitlines()
-    assert len(lines) == len(recs)
+    lines = run_fuzz(bdir, recs)
     fw.reset(np.zeros(2))
-    codes = {"ok": 0, "infeasible": 1, "bad_input": 2}
-    for rec, line in zip(recs, lines, strict=True):
-        u, status = fw.step(rec[:2], rec[2:])
-        f = line.split()
-        assert int(f[0]) == codes[status] and int(f[1]) == fw.stage
-        u_bits = np.frombuffer(bytes.fromhex(f[2])[::-1], dtype=dt)[0]
-        assert np.array_equal(np.array(u_bits, float), u[0], equal_nan=True)
-    seen = {int(ln.split()[0]) for ln in lines}
-    assert seen == {0, 1, 2}
+    assert assert_fuzz_matches(fw, recs, lines, fw.step, 2, dt) == {0, 1, 2}
 
 
 def test_sanitized_closed_loop_matches_the_optimised_build(exported, dims):
@@ -170,8 +163,4 @@ def test_sanitized_closed_loop_matches_the_optimised_build(exported, dims):
     res = exported("float32")
     host = run_loop(res.outdir, "host", dims)
     bdir = build(res.outdir, "sanitize")
-    proc = subprocess.run([str(bdir.resolve() / "loop")], capture_output=True, text=True,
-                          timeout=120, check=False)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    raw = tuple(ln.strip() for ln in proc.stdout.splitlines() if ln.startswith("S "))
-    assert raw == host.raw
+    assert sanitized_loop_raw(bdir) == host.raw

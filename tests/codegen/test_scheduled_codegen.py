@@ -20,13 +20,22 @@ from tubempc.codegen.build import run_loop, sizes
 from tubempc.codegen.report import default_scenario
 from tubempc.tolerances import CODEGEN_SCHEDULED_FLOAT32_TOL, CODEGEN_SCHEDULED_FLOAT64_TOL
 
-from ._codegen_helpers import needs
+from ._codegen_helpers import (
+    as_sent,
+    assert_fuzz_matches,
+    dims_of,
+    fuzz_records,
+    host_firmware_cache,
+    needs,
+    oscillator_design,
+    run_fuzz,
+    sanitized_loop_raw,
+)
 
 TOL = {"float32": CODEGEN_SCHEDULED_FLOAT32_TOL, "float64": CODEGEN_SCHEDULED_FLOAT64_TOL}
 #: float32 status decisions closer than this (times the law's scale) to the boundary of the law
 #: domain P_i are not compared: the region tolerance of the float32 build is 2e-6 times it.
 SCHEDULED_NEAR = 1e-5
-DTYPE = {"float32": np.float32, "float64": np.float64}
 
 
 @pytest.fixture(scope="module")
@@ -43,27 +52,6 @@ def oscillator():
     return oscillator_design()
 
 
-def oscillator_design():
-    """Not in the repository: x+ = [[1, 0.1], [-0.1 k, 0.95]] x + [0; 0.1] u + w, y = x_1 + v,
-    stiffness k in {0.5, 1, 2}; L_j places the poles of A_j - L_j C at 0.5 and 0.6."""
-    from scipy.signal import place_poles
-
-    from tubempc.scheduled import ScheduledTubeMPC
-    from tubempc.sets import Polytope
-    from tubempc.systems import LPVSystem
-
-    A = [np.array([[1.0, 0.1], [-0.1 * k, 0.95]]) for k in (0.5, 1.0, 2.0)]
-    C = [np.array([[1.0, 0.0]])] * 3
-    L = np.array([place_poles(a.T, C[0].T, [0.5, 0.6]).gain_matrix.T for a in A])
-    system = LPVSystem(A=A, B=[np.array([[0.0], [0.1]])] * 3, C=C,
-                       X=Polytope.box([-5, -5], [5, 5]), U=Polytope.box([-2], [2]),
-                       W=Polytope.box([-0.01, -0.01], [0.01, 0.01]),
-                       V=Polytope.box([-0.005], [0.005]))
-    return ScheduledTubeMPC.design(system, np.eye(2), 0.1,
-                                   Polytope.box([-0.02, -0.02], [0.02, 0.02]),
-                                   observer_gains=L, horizon=2, transient=3)
-
-
 @pytest.fixture(scope="module")
 def designs(cstr, oscillator):
     return {"cstr": cstr, "oscillator": oscillator}
@@ -72,22 +60,7 @@ def designs(cstr, oscillator):
 @pytest.fixture(scope="module")
 def host_fw(designs, tmp_path_factory):
     """(name, precision) -> (HostFirmware, ExportResult), one folder each."""
-    from tubempc.codegen.host import HostFirmware
-
-    cache = {}
-
-    def get(name, precision):
-        needs("host")
-        if (name, precision) not in cache:
-            d = designs[name]
-            s = d.system
-            res = export_c(d, tmp_path_factory.mktemp(f"sched_{name}_{precision}"),
-                           precision=precision, scenario=default_scenario(d, steps=120))
-            cache[name, precision] = (HostFirmware(res.outdir, (s.nx, s.nu, s.ny, s.n_vertices),
-                                                   precision), res)
-        return cache[name, precision]
-
-    return get
+    return host_firmware_cache(designs, tmp_path_factory, "sched")
 
 
 def _convex(rng, V):
@@ -99,11 +72,6 @@ def _weights(rng, k, J):
     if k % 3 == 2:  # a vertex of the simplex
         return np.eye(J)[rng.integers(J)]
     return rng.dirichlet(np.ones(J))
-
-
-def _as_sent(v, precision):
-    """The value as the C receives it, back in float64 (what Python is given too)."""
-    return np.asarray(v, dtype=float).astype(DTYPE[precision]).astype(float)
 
 
 def _bad_inputs(ny, J):
@@ -155,15 +123,15 @@ def test_closed_loop_matches_the_python_controller_step_by_step(designs, host_fw
     worst = {"u": 0.0, "xhat": 0.0}
     n_bad = n_vertex = 0
     for run in range(3):
-        xhat0 = _as_sent(_convex(rng, np.asarray(d.stages[0].domain.vertices)), precision)
+        xhat0 = as_sent(_convex(rng, np.asarray(d.stages[0].domain.vertices)), precision)
         x = xhat0 + _convex(rng, E0)
         ctrl = d.controller(xhat0)
         fw.reset(xhat0)
         for k in range(60):
-            lam = _as_sent(_weights(rng, k, s.n_vertices), precision)
+            lam = as_sent(_weights(rng, k, s.n_vertices), precision)
             lam = lam / lam.sum()
             n_vertex += int(lam.max() == 1.0)
-            y = _as_sent(np.tensordot(lam, s.C, axes=1) @ x + _convex(rng, V), precision)
+            y = as_sent(np.tensordot(lam, s.C, axes=1) @ x + _convex(rng, V), precision)
             if k % 5 == 4:
                 yb, lb = bad[(k // 5 + run) % len(bad)]
                 before = (fw.xhat, fw.stage)
@@ -209,10 +177,10 @@ def test_stage_map_matches_peek_inside_and_outside_the_sets(designs, host_fw, na
     tol = TOL[precision]
     for n in range(1500):
         stage = int(rng.integers(1, d.n_stages + 1))
-        xhat = _as_sent(mid + rng.uniform(-half, half), precision)
-        y = _as_sent(np.tensordot(np.full(s.n_vertices, 1 / s.n_vertices), s.C, axes=1) @ xhat
+        xhat = as_sent(mid + rng.uniform(-half, half), precision)
+        y = as_sent(np.tensordot(np.full(s.n_vertices, 1 / s.n_vertices), s.C, axes=1) @ xhat
                      + rng.normal(0, 0.02, s.ny), precision)
-        lam = _as_sent(_weights(rng, n, s.n_vertices), precision)
+        lam = as_sent(_weights(rng, n, s.n_vertices), precision)
         lam = lam / lam.sum()
         ctrl = ScheduledController(d, xhat, stage)
         u_py, xn_py, st_py = ctrl.peek(y, lam)
@@ -299,7 +267,7 @@ def avr_export(cstr, tmp_path_factory):
 @pytest.mark.embedded
 def test_avr_build_fits_the_atmega328p(avr_export):
     needs("avr")
-    run_loop(avr_export.outdir, "avr", _dims_of(avr_export))  # builds it
+    run_loop(avr_export.outdir, "avr", dims_of(avr_export))  # builds it
     sz = sizes(avr_export.outdir, "avr")
     print(f"scheduled case 1.2 on the ATmega328P (layout {avr_export.compact.layout}): flash "
           f"{sz.flash} B (tables {sz.tables} B, step {sz.code} B), static RAM {sz.ram} B, "
@@ -309,16 +277,11 @@ def test_avr_build_fits_the_atmega328p(avr_export):
     assert sz.ram < 256  # PROGMEM: A_j, C_j, L_j and the law tables are not copied to RAM
 
 
-def _dims_of(res):
-    t = res.tables
-    return (t.nx, t.nu, t.ny, t.nv)
-
-
 @pytest.mark.embedded
 def test_simavr_loop_matches_host_and_python(cstr, avr_export):
     needs("avr")
     needs("host")
-    dims = _dims_of(avr_export)
+    dims = dims_of(avr_export)
     host = run_loop(avr_export.outdir, "host", dims)
     run = run_loop(avr_export.outdir, "avr", dims)
     assert run.raw == host.raw  # every bit of every step
@@ -337,7 +300,7 @@ def test_qemu_cortex_m4_loop_matches_host_and_python(oscillator, tmp_path):
     needs("host")
     res = export_c(oscillator, tmp_path / "fw", target="cortex-m4", precision="float32",
                    scenario=default_scenario(oscillator, steps=80))
-    dims = _dims_of(res)
+    dims = dims_of(res)
     host = run_loop(res.outdir, "host", dims)
     run = run_loop(res.outdir, "cortex-m4", dims)
     assert run.raw == host.raw and len(run.raw) == 80 and np.all(run.status == 0)
@@ -385,8 +348,6 @@ def missing_avr() -> bool:
 def test_sanitized_builds_agree_with_the_ctypes_build(designs, host_fw, name):
     """ASan + UBSan: the fuzz driver (random bytes, NaN/Inf/huge values and valid inputs) and
     the closed loop of the scheduled step, bit for bit against the optimised builds."""
-    import subprocess
-
     from tubempc.codegen.build import build
 
     needs("sanitize")
@@ -394,37 +355,15 @@ def test_sanitized_builds_agree_with_the_ctypes_build(designs, host_fw, name):
     s = d.system
     fw, res = host_fw(name, "float32")
     bdir = build(res.outdir, "sanitize")
-    rng = np.random.default_rng(23)
-    width = s.ny + s.n_vertices
-    recs = rng.integers(0, 256, size=(2000, 4 * width), dtype=np.uint8).view(np.float32).copy()
-    specials = np.array([np.nan, np.inf, -np.inf, 1e30, 0.0, 1.0, 3e38], dtype=np.float32)
-    mask = rng.random(recs.shape) < 0.3
-    recs[mask] = rng.choice(specials, size=int(mask.sum()))
-    valid = rng.random(len(recs)) < 0.5
     mid = np.asarray(d.stages[0].domain.vertices).mean(0)
     y_ok = np.tensordot(np.full(s.n_vertices, 1 / s.n_vertices), s.C, axes=1) @ mid
-    recs[valid] = np.hstack([y_ok + rng.normal(0, 0.01, (int(valid.sum()), s.ny)),
-                             rng.dirichlet(np.ones(s.n_vertices), int(valid.sum()))])
-    proc = subprocess.run([str(bdir.resolve() / "fuzz")], input=recs.tobytes(),
-                          capture_output=True, timeout=120, check=False)
-    assert proc.returncode == 0, proc.stderr.decode()[-2000:]
-    assert b"runtime error" not in proc.stderr and b"AddressSanitizer" not in proc.stderr
-    lines = proc.stdout.decode().splitlines()
-    assert len(lines) == len(recs)
+    recs = fuzz_records(np.random.default_rng(23), 2000, s.ny, s.n_vertices,
+                        lambda rng, n: y_ok + rng.normal(0, 0.01, (n, s.ny)))
+    lines = run_fuzz(bdir, recs)
     fw.reset(np.zeros(s.nx))
-    codes = {"ok": 0, "infeasible": 1, "bad_input": 2}
-    for rec, line in zip(recs, lines, strict=True):
-        u, status = fw.step(rec[:s.ny], rec[s.ny:])
-        f = line.split()
-        assert int(f[0]) == codes[status] and int(f[1]) == fw.stage
-        u_bits = np.frombuffer(bytes.fromhex(f[2])[::-1], dtype=np.float32)[0]
-        assert np.array_equal(np.array(u_bits, float), u[0], equal_nan=True)
-    assert {int(ln.split()[0]) for ln in lines} >= {0, 2}
+    assert assert_fuzz_matches(fw, recs, lines, fw.step, s.ny, np.float32) >= {0, 2}
     host = run_loop(res.outdir, "host", (s.nx, s.nu, s.ny, s.n_vertices))
-    proc = subprocess.run([str(bdir.resolve() / "loop")], capture_output=True, text=True,
-                          timeout=120, check=False)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    assert tuple(ln.strip() for ln in proc.stdout.splitlines() if ln.startswith("S ")) == host.raw
+    assert sanitized_loop_raw(bdir) == host.raw
 
 
 def test_the_report_states_family_flash_ram_and_regions_per_stage():

@@ -31,10 +31,19 @@ from tubempc.tolerances import (
     CODEGEN_TRACKING_QP_TOL,
 )
 
-from ._codegen_helpers import needs
+from ._codegen_helpers import (
+    as_sent,
+    assert_fuzz_matches,
+    dims_of,
+    fuzz_records,
+    host_firmware_cache,
+    needs,
+    run_fuzz,
+    sanitized_loop_raw,
+    small_tracking,
+)
 
 TOL = {"float32": CODEGEN_TRACKING_FLOAT32_TOL, "float64": CODEGEN_TRACKING_FLOAT64_TOL}
-DTYPE = {"float32": np.float32, "float64": np.float64}
 #: float32 status decisions closer than this (times the law's scale) to the law domain's
 #: boundary are not compared: the float32 region tolerance is 2e-6 times the scale.
 NEAR = 1e-5
@@ -80,32 +89,6 @@ def oscillator():
     return oscillator_tracking()
 
 
-def small_tracking():
-    """Not in the repository, small enough for the ATmega328P (162 regions in (xhat, r)):
-    x+ = [[0.6, 0.3], [-0.1 + d, 0.8]] x + [0; 1] u + w, d in {-0.02, 0.02}, y = x1 + v,
-    references in [-2, 2] (admissible up to about +-1.25), 2 stages, horizon 2."""
-    from scipy.signal import place_poles
-
-    from tubempc.sets import Polytope
-    from tubempc.synthesis import dlqr
-    from tubempc.systems import LPVSystem
-    from tubempc.tracking import TrackingTubeMPC
-    from tubempc.tubes import design_tubes
-
-    A = [np.array([[0.6, 0.3], [-0.1 + d, 0.8]]) for d in (-0.02, 0.02)]
-    s = LPVSystem(A, np.array([[0.0], [1.0]]), [np.array([[1.0, 0.0]])] * 2,
-                  X=Polytope.box([-5.0, -5.0], [5.0, 5.0]), U=Polytope.box([-4.0], [4.0]),
-                  W=Polytope.box([-0.01, -0.01], [0.01, 0.01]), V=Polytope.box([-0.01], [0.01]))
-    K = -np.asarray(dlqr(s.A_nominal, s.B_nominal, np.eye(2), np.array([[1.0]]))[0])
-    L = place_poles(s.A_nominal.T, s.C_nominal.T, [0.2, 0.3]).gain_matrix.T
-    tubes = design_tubes(s, np.eye(2), [[1.0]], 2, Polytope.box([-0.05, -0.05], [0.05, 0.05]),
-                         observer_gains=[0.7 * L, L], feedback_gains=K.reshape(1, 2),
-                         region_sizes=[0.5] * 2, horizon=2)
-    return TrackingTubeMPC.design(s, np.eye(2), [[1.0]],
-                                  reference_range=Polytope.box([-2.0], [2.0]),
-                                  offset_weight=[[5.0]], tubes=tubes, horizon=2)
-
-
 @pytest.fixture(scope="module")
 def small():
     return small_tracking()
@@ -119,27 +102,7 @@ def designs(case11, oscillator):
 @pytest.fixture(scope="module")
 def host_fw(designs, tmp_path_factory):
     """(name, precision) -> (HostFirmware, ExportResult), one folder each."""
-    from tubempc.codegen.host import HostFirmware
-
-    cache = {}
-
-    def get(name, precision):
-        needs("host")
-        if (name, precision) not in cache:
-            d = designs[name]
-            s = d.system
-            res = export_c(d, tmp_path_factory.mktemp(f"track_{name}_{precision}"),
-                           precision=precision, scenario=default_scenario(d, steps=120))
-            cache[name, precision] = (HostFirmware(res.outdir, (s.nx, s.nu, s.ny, s.n_vertices),
-                                                   precision, nr=d.n_reference), res)
-        return cache[name, precision]
-
-    return get
-
-
-def _as_sent(v, precision):
-    """The value as the C receives it, back in float64 (what Python is given too)."""
-    return np.asarray(v, dtype=float).astype(DTYPE[precision]).astype(float)
+    return host_firmware_cache(designs, tmp_path_factory, "track")
 
 
 def _levels(d):
@@ -216,20 +179,20 @@ def test_closed_loop_with_reference_jumps_matches_the_python_controller(designs,
     n_bad = n_vertex = n_jump = 0
     X1 = np.vstack([np.asarray(r.vertices) for r in d.stages[0].law.solution.regions])
     for run in range(3):
-        xhat0 = _as_sent(X1[rng.integers(len(X1)), :s.nx] * 0.9
+        xhat0 = as_sent(X1[rng.integers(len(X1)), :s.nx] * 0.9
                          + 0.1 * X1[:, :s.nx].mean(0), precision)
         x = xhat0 + rng.dirichlet(np.ones(len(E0))) @ E0
         ctrl = d.controller(xhat0)
         fw.reset(xhat0)
         for k in range(60):
-            r = _as_sent(levels[(k // 10 + run) % len(levels)], precision)
+            r = as_sent(levels[(k // 10 + run) % len(levels)], precision)
             n_jump += int(k % 10 == 0)
             lam = rng.dirichlet(np.ones(s.n_vertices)) if k % 3 else \
                 np.eye(s.n_vertices)[rng.integers(s.n_vertices)]
-            lam = _as_sent(lam, precision)
+            lam = as_sent(lam, precision)
             lam = lam / lam.sum()
             n_vertex += int(lam.max() == 1.0)
-            y = _as_sent(np.tensordot(lam, s.C, axes=1) @ x
+            y = as_sent(np.tensordot(lam, s.C, axes=1) @ x
                          + rng.dirichlet(np.ones(len(V))) @ V, precision)
             fw.set_state(ctrl.xhat, ctrl.stage)
             if k % 5 == 4:
@@ -281,12 +244,12 @@ def test_single_steps_inside_and_outside_the_domain(designs, host_fw, name, prec
     tol = TOL[precision]
     for n in range(1200):
         stage = int(rng.integers(1, d.n_stages + 1))
-        p = _as_sent(mid + rng.uniform(-half, half), precision)
+        p = as_sent(mid + rng.uniform(-half, half), precision)
         p[s.nx:] = np.clip(p[s.nx:], lo[s.nx:], hi[s.nx:])
         xhat, r = p[:s.nx], p[s.nx:]
-        lam = _as_sent(rng.dirichlet(np.ones(s.n_vertices)), precision)
+        lam = as_sent(rng.dirichlet(np.ones(s.n_vertices)), precision)
         lam = lam / lam.sum()
-        y = _as_sent(np.tensordot(lam, s.C, axes=1) @ xhat + rng.normal(0, 0.02, s.ny),
+        y = as_sent(np.tensordot(lam, s.C, axes=1) @ xhat + rng.normal(0, 0.02, s.ny),
                      precision)
         ctrl = TrackingController(d, xhat, stage)
         fw.set_state(xhat, stage)
@@ -379,11 +342,6 @@ def _python_replay(d, run, scenario):
     return du, dx
 
 
-def _dims_of(res):
-    t = res.tables
-    return (t.nx, t.nu, t.ny, t.nv)
-
-
 @pytest.fixture(scope="module")
 def avr_export(small, tmp_path_factory):
     return export_c(small, tmp_path_factory.mktemp("track_avr"), target="avr",
@@ -426,7 +384,7 @@ def test_case_1_1_tracking_flash_on_the_atmega328p(case11, tmp_path):
 @pytest.mark.embedded
 def test_avr_build_of_a_small_tracking_design_fits_the_atmega328p(avr_export):
     needs("avr")
-    run_loop(avr_export.outdir, "avr", _dims_of(avr_export))  # builds it
+    run_loop(avr_export.outdir, "avr", dims_of(avr_export))  # builds it
     sz = sizes(avr_export.outdir, "avr")
     c = avr_export.compact
     print(f"small tracking design on the ATmega328P (layout {c.layout}, "
@@ -442,7 +400,7 @@ def test_avr_build_of_a_small_tracking_design_fits_the_atmega328p(avr_export):
 def test_simavr_loop_with_reference_jumps_matches_host_and_python(small, avr_export):
     needs("avr")
     needs("host")
-    dims = _dims_of(avr_export)
+    dims = dims_of(avr_export)
     host = run_loop(avr_export.outdir, "host", dims)
     run = run_loop(avr_export.outdir, "avr", dims)
     assert run.raw == host.raw  # every bit of every step
@@ -461,7 +419,7 @@ def test_qemu_cortex_m4_loop_matches_host_and_python(oscillator, tmp_path):
     needs("host")
     res = export_c(oscillator, tmp_path / "fw", target="cortex-m4", precision="float32",
                    scenario=default_scenario(oscillator, steps=80))
-    dims = _dims_of(res)
+    dims = dims_of(res)
     host = run_loop(res.outdir, "host", dims)
     run = run_loop(res.outdir, "cortex-m4", dims)
     assert run.raw == host.raw and len(run.raw) == 80 and np.all(run.status == 0)
@@ -507,8 +465,6 @@ def test_sanitized_builds_agree_with_the_ctypes_build(designs, host_fw, name):
     """ASan + UBSan: the fuzz driver (random bytes, NaN/Inf/huge values and valid inputs,
     with the state's reference) and the closed loop with reference jumps, bit for bit
     against the optimised builds."""
-    import subprocess
-
     from tubempc.codegen.build import build
 
     needs("sanitize")
@@ -516,36 +472,16 @@ def test_sanitized_builds_agree_with_the_ctypes_build(designs, host_fw, name):
     s = d.system
     fw, res = host_fw(name, "float32")
     bdir = build(res.outdir, "sanitize")
-    rng = np.random.default_rng(23)
-    width = s.ny + s.n_vertices
-    recs = rng.integers(0, 256, size=(2000, 4 * width), dtype=np.uint8).view(np.float32).copy()
-    specials = np.array([np.nan, np.inf, -np.inf, 1e30, 0.0, 1.0, 3e38], dtype=np.float32)
-    mask = rng.random(recs.shape) < 0.3
-    recs[mask] = rng.choice(specials, size=int(mask.sum()))
-    valid = rng.random(len(recs)) < 0.5
-    recs[valid] = np.hstack([rng.normal(0, 0.5, (int(valid.sum()), s.ny)),
-                             rng.dirichlet(np.ones(s.n_vertices), int(valid.sum()))])
-    proc = subprocess.run([str(bdir.resolve() / "fuzz")], input=recs.tobytes(),
-                          capture_output=True, timeout=120, check=False)
-    assert proc.returncode == 0, proc.stderr.decode()[-2000:]
-    assert b"runtime error" not in proc.stderr and b"AddressSanitizer" not in proc.stderr
-    lines = proc.stdout.decode().splitlines()
-    assert len(lines) == len(recs)
+    recs = fuzz_records(np.random.default_rng(23), 2000, s.ny, s.n_vertices,
+                        lambda rng, n: rng.normal(0, 0.5, (n, s.ny)))
+    lines = run_fuzz(bdir, recs)
     fw.reset(np.zeros(s.nx))
     r0 = np.asarray(res.tables.ref_default, float)  # what tmpc_init holds in the state
-    codes = {"ok": 0, "infeasible": 1, "bad_input": 2}
-    for rec, line in zip(recs, lines, strict=True):
-        u, status = fw.step_ref(rec[:s.ny], rec[s.ny:], r0)
-        f = line.split()
-        assert int(f[0]) == codes[status] and int(f[1]) == fw.stage
-        u_bits = np.frombuffer(bytes.fromhex(f[2])[::-1], dtype=np.float32)[0]
-        assert np.array_equal(np.array(u_bits, float), u[0], equal_nan=True)
-    assert {int(ln.split()[0]) for ln in lines} >= {0, 2}
-    host = run_loop(res.outdir, "host", _dims_of(res))
-    proc = subprocess.run([str(bdir.resolve() / "loop")], capture_output=True, text=True,
-                          timeout=120, check=False)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    assert tuple(ln.strip() for ln in proc.stdout.splitlines() if ln.startswith("S ")) == host.raw
+    seen = assert_fuzz_matches(fw, recs, lines, lambda y, lam: fw.step_ref(y, lam, r0), s.ny,
+                               np.float32)
+    assert seen >= {0, 2}
+    host = run_loop(res.outdir, "host", dims_of(res))
+    assert sanitized_loop_raw(bdir) == host.raw
 
 
 def test_codegen_command_warns_before_an_avr_image_that_cannot_fit(case11, small, tmp_path,
