@@ -3,8 +3,8 @@
 
 Designs: the reference case-1.2 CSTR design (read back through tubempc.load_design) and an
 oscillator that is not in the repository (the system of tests/codegen/test_scheduled_codegen.py,
-repeated here: tests/ is not a package). Skipped,
-naming `make toolchains`, where an emulator or compiler is missing.
+shared through tests/codegen/_codegen_helpers.py). Skipped, naming `make toolchains`, where an
+emulator or compiler is missing.
 """
 
 from __future__ import annotations
@@ -14,32 +14,13 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from tests.codegen._codegen_helpers import oscillator_design
 
 from tubempc.errors import DimensionError
 from tubempc.hil import missing_tools, run_hil_scheduled
 from tubempc.tolerances import HIL_TRAJECTORY_TOL
 
 pytestmark = pytest.mark.embedded
-
-
-def oscillator_design():
-    """x+ = [[1, 0.1], [-0.1 k, 0.95]] x + [0; 0.1] u + w, y = x_1 + v, k in {0.5, 1, 2}."""
-    from scipy.signal import place_poles
-
-    from tubempc.scheduled import ScheduledTubeMPC
-    from tubempc.sets import Polytope
-    from tubempc.systems import LPVSystem
-
-    A = [np.array([[1.0, 0.1], [-0.1 * k, 0.95]]) for k in (0.5, 1.0, 2.0)]
-    C = [np.array([[1.0, 0.0]])] * 3
-    L = np.array([place_poles(a.T, C[0].T, [0.5, 0.6]).gain_matrix.T for a in A])
-    system = LPVSystem(A=A, B=[np.array([[0.0], [0.1]])] * 3, C=C,
-                       X=Polytope.box([-5, -5], [5, 5]), U=Polytope.box([-2], [2]),
-                       W=Polytope.box([-0.01, -0.01], [0.01, 0.01]),
-                       V=Polytope.box([-0.005], [0.005]))
-    return ScheduledTubeMPC.design(system, np.eye(2), 0.1,
-                                   Polytope.box([-0.02, -0.02], [0.02, 0.02]),
-                                   observer_gains=L, horizon=2, transient=3)
 
 
 def _needs(target):

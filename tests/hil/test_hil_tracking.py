@@ -4,8 +4,9 @@ CRC-covered STEP frame, the family's theorem checked at every sample.
 
 Designs: case 1.1 tracking (read back through tubempc.load_design; its firmware is too large
 for the ATmega328P, so it runs on the Cortex-M4) and a small design not in the repository
-(repeated from tests/codegen/test_tracking_codegen.py: tests/ is not a package), which fits
-the ATmega328P. Skipped, naming `make toolchains`, where an emulator or compiler is missing.
+(the one of tests/codegen/test_tracking_codegen.py, from tests/codegen/_codegen_helpers.py),
+which fits the ATmega328P. Skipped, naming `make toolchains`, where an emulator or compiler is
+missing.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from tests.codegen._codegen_helpers import small_tracking
 
 from tubempc.errors import DimensionError
 from tubempc.hil import missing_tools
@@ -22,31 +24,6 @@ from tubempc.hil.protocol import T_STEP, Layout, crc16_ccitt_false
 from tubempc.tolerances import HIL_TRAJECTORY_TOL
 
 pytestmark = pytest.mark.embedded
-
-
-def small_tracking():
-    """x+ = [[0.6, 0.3], [-0.1 + d, 0.8]] x + [0; 1] u + w, d in {-0.02, 0.02}, y = x1 + v,
-    references in [-2, 2], 2 stages, horizon 2."""
-    from scipy.signal import place_poles
-
-    from tubempc.sets import Polytope
-    from tubempc.synthesis import dlqr
-    from tubempc.systems import LPVSystem
-    from tubempc.tracking import TrackingTubeMPC
-    from tubempc.tubes import design_tubes
-
-    A = [np.array([[0.6, 0.3], [-0.1 + d, 0.8]]) for d in (-0.02, 0.02)]
-    s = LPVSystem(A, np.array([[0.0], [1.0]]), [np.array([[1.0, 0.0]])] * 2,
-                  X=Polytope.box([-5.0, -5.0], [5.0, 5.0]), U=Polytope.box([-4.0], [4.0]),
-                  W=Polytope.box([-0.01, -0.01], [0.01, 0.01]), V=Polytope.box([-0.01], [0.01]))
-    K = -np.asarray(dlqr(s.A_nominal, s.B_nominal, np.eye(2), np.array([[1.0]]))[0])
-    L = place_poles(s.A_nominal.T, s.C_nominal.T, [0.2, 0.3]).gain_matrix.T
-    tubes = design_tubes(s, np.eye(2), [[1.0]], 2, Polytope.box([-0.05, -0.05], [0.05, 0.05]),
-                         observer_gains=[0.7 * L, L], feedback_gains=K.reshape(1, 2),
-                         region_sizes=[0.5] * 2, horizon=2)
-    return TrackingTubeMPC.design(s, np.eye(2), [[1.0]],
-                                  reference_range=Polytope.box([-2.0], [2.0]),
-                                  offset_weight=[[5.0]], tubes=tubes, horizon=2)
 
 
 def _needs(target):
