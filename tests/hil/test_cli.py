@@ -9,7 +9,9 @@ import pytest
 
 from tubempc.errors import CodegenError, DimensionError
 from tubempc.exitcodes import EXIT_OK, EXIT_USAGE, run_command
-from tubempc.hil import cli, missing_tools, run_hil
+from tubempc.hil import cli, run_hil
+
+from ._hil_helpers import needs_hil
 
 
 def _parse(argv):
@@ -41,9 +43,7 @@ def test_bad_arguments_are_typed_errors(tmp_path):
 
 @pytest.mark.embedded
 def test_cli_run_writes_summary(tmp_path, capsys):
-    missing = missing_tools("cortex-m4")
-    if missing:
-        pytest.skip(f"HIL toolchain missing ({', '.join(missing)}): run `make toolchains`")
+    needs_hil("cortex-m4")
     args = _parse(["hil", "--case", "case-3.3", "--out", str(tmp_path), "--steps", "6"])
     assert run_command("hil", cli.run, args) == EXIT_OK
     assert "12 samples" in capsys.readouterr().out

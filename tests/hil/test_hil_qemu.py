@@ -19,19 +19,18 @@ from tubempc.hil import (
     EmulatorStalledError,
     Faults,
     Layout,
-    missing_tools,
     run_hil,
 )
 from tubempc.tolerances import HIL_TRAJECTORY_TOL
+
+from ._hil_helpers import needs_hil
 
 pytestmark = pytest.mark.embedded
 
 
 @pytest.fixture(scope="module")
 def case3():
-    missing = missing_tools("cortex-m4")
-    if missing:
-        pytest.skip(f"HIL toolchain missing ({', '.join(missing)}): run `make toolchains`")
+    needs_hil("cortex-m4")
     from tubempc.cases import case_3
 
     return case_3.build(variants=False)
@@ -154,9 +153,7 @@ def test_paced_run_counts_deadline_misses(case3, tmp_path):
 
 @pytest.fixture(scope="module")
 def avr_ready(case3):
-    missing = missing_tools("avr")
-    if missing:
-        pytest.skip(f"AVR HIL toolchain missing ({', '.join(missing)}): run `make toolchains`")
+    needs_hil("avr")
     return case3
 
 

@@ -17,16 +17,12 @@ import pytest
 from tests.codegen._codegen_helpers import oscillator_design
 
 from tubempc.errors import DimensionError
-from tubempc.hil import missing_tools, run_hil_scheduled
+from tubempc.hil import run_hil_scheduled
 from tubempc.tolerances import HIL_TRAJECTORY_TOL
 
+from ._hil_helpers import needs_hil
+
 pytestmark = pytest.mark.embedded
-
-
-def _needs(target):
-    missing = missing_tools(target)
-    if missing:
-        pytest.skip(f"HIL toolchain missing ({', '.join(missing)}): run `make toolchains`")
 
 
 @pytest.fixture(scope="module")
@@ -48,7 +44,7 @@ def _lines(path):
 
 
 def test_scheduled_firmware_in_qemu_keeps_the_theorem(cstr, tmp_path):
-    _needs("cortex-m4")
+    needs_hil("cortex-m4")
     res = run_hil_scheduled(cstr, "cortex-m4", tmp_path, steps=120, seed=3)
     s = res.summary
     print(json.dumps({k: s[k] for k in ("theorem_violations", "max_deviation_u",
@@ -74,7 +70,7 @@ def test_scheduled_firmware_in_qemu_keeps_the_theorem(cstr, tmp_path):
 
 def test_the_theorem_checks_are_live(cstr, tmp_path):
     """Disturbances 40 times W and V leave the certified sets: the checks must say so."""
-    _needs("cortex-m4")
+    needs_hil("cortex-m4")
     res = run_hil_scheduled(cstr, "cortex-m4", tmp_path, steps=40, seed=3, noise=40.0)
     s = res.summary
     assert s["theorem_violations"] > 0, s["violations_by_check"]
@@ -82,7 +78,7 @@ def test_the_theorem_checks_are_live(cstr, tmp_path):
 
 
 def test_oscillator_not_in_the_repo_in_qemu(tmp_path):
-    _needs("cortex-m4")
+    needs_hil("cortex-m4")
     d = oscillator_design()
     res = run_hil_scheduled(d, "cortex-m4", tmp_path, steps=60, seed=1)
     s = res.summary
@@ -90,7 +86,7 @@ def test_oscillator_not_in_the_repo_in_qemu(tmp_path):
 
 
 def test_scheduled_firmware_in_simavr_keeps_the_theorem(cstr, tmp_path):
-    _needs("avr")
+    needs_hil("avr")
     res = run_hil_scheduled(cstr, "avr", tmp_path, steps=40, seed=4)
     s = res.summary
     assert s["target"] == "avr" and s["theorem_violations"] == 0
@@ -98,7 +94,7 @@ def test_scheduled_firmware_in_simavr_keeps_the_theorem(cstr, tmp_path):
 
 
 def test_hil_command_with_a_scheduled_design(cstr_path, tmp_path, capsys):
-    _needs("cortex-m4")
+    needs_hil("cortex-m4")
     from tubempc.cli import main
 
     assert main(["hil", "--design", str(cstr_path), "--out", str(tmp_path / "o"),
@@ -109,7 +105,7 @@ def test_hil_command_with_a_scheduled_design(cstr_path, tmp_path, capsys):
 
 
 def test_bad_arguments_are_typed_errors(cstr, tmp_path):
-    _needs("cortex-m4")
+    needs_hil("cortex-m4")
     with pytest.raises(DimensionError, match="scheduled-tube"):
         run_hil_scheduled(SimpleNamespace(kind="offline-tube"), "cortex-m4", tmp_path)
     with pytest.raises(DimensionError, match="not in D_1"):
@@ -122,7 +118,7 @@ def test_link_faults_do_not_change_what_the_firmware_does(cstr, tmp_path):
     """Bit flips, truncations, dropped and corrupted replies on the scheduled layout (2 outputs,
     4 weights): every bad frame is rejected, no sample is stepped twice, the run is the clean
     run."""
-    _needs("cortex-m4")
+    needs_hil("cortex-m4")
     from tubempc.hil import Faults
 
     clean = run_hil_scheduled(cstr, "cortex-m4", tmp_path / "clean", steps=40, seed=6)

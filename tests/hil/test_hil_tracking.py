@@ -19,17 +19,12 @@ import pytest
 from tests.codegen._codegen_helpers import small_tracking
 
 from tubempc.errors import DimensionError
-from tubempc.hil import missing_tools
 from tubempc.hil.protocol import T_STEP, Layout, crc16_ccitt_false
 from tubempc.tolerances import HIL_TRAJECTORY_TOL
 
+from ._hil_helpers import needs_hil
+
 pytestmark = pytest.mark.embedded
-
-
-def _needs(target):
-    missing = missing_tools(target)
-    if missing:
-        pytest.skip(f"HIL toolchain missing ({', '.join(missing)}): run `make toolchains`")
 
 
 @pytest.fixture(scope="module")
@@ -72,7 +67,7 @@ def test_case_1_1_tracking_in_the_loop_has_no_theorem_violation(case11_path, tmp
     HIL_TRAJECTORY_TOL of TrackingController's."""
     from tubempc.cli import main
 
-    _needs("cortex-m4")
+    needs_hil("cortex-m4")
     out = tmp_path / "hil"
     code = main(["hil", "--design", str(case11_path), "--target", "cortex-m4", "--out",
                  str(out), "--steps", "80", "--reference=-10,3,-25,0", "--json"])
@@ -100,7 +95,7 @@ def test_small_tracking_design_on_the_atmega328p_and_a_bad_reference(tmp_path):
     from tubempc.hil.link import Emulator, Link
     from tubempc.hil.tracking import run_hil_tracking
 
-    _needs("avr")
+    needs_hil("avr")
     d = small_tracking()
     res = run_hil_tracking(d, "avr", tmp_path / "hil", steps=60, seed=3)
     s = res.summary
@@ -135,7 +130,7 @@ def test_bad_arguments_are_typed(tmp_path, case11_path):
     d = load_design(case11_path)
     with pytest.raises(DimensionError, match="tracking-tube"):
         run_hil_tracking(SimpleNamespace(kind="offline-tube"), "cortex-m4", tmp_path)
-    _needs("cortex-m4")
+    needs_hil("cortex-m4")
     with pytest.raises(DimensionError, match="reference range"):
         run_hil_tracking(d, "cortex-m4", tmp_path, steps=5, reference=[[40.0]])
     with pytest.raises(DimensionError, match="infeasible"):
@@ -158,7 +153,7 @@ def test_link_faults_do_not_change_the_tracking_loop(tmp_path):
     from tubempc.hil import Faults
     from tubempc.hil.tracking import run_hil_tracking
 
-    _needs("cortex-m4")
+    needs_hil("cortex-m4")
     d = small_tracking()
     clean = run_hil_tracking(d, "cortex-m4", tmp_path / "clean", steps=40, seed=5,
                              figures=False)
