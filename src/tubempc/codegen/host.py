@@ -62,6 +62,11 @@ class HostFirmware:
         self._xhat_view = np.frombuffer(self._state, dtype=self.dtype, count=self.nx)
         self._xhat_view_w = self._xhat_view
 
+    def _flat(self, v: Any) -> np.ndarray:
+        """``v`` as a contiguous 1-D array of the working precision, values as they are (NaN
+        and all: the C checks them); the callers check the shape."""
+        return np.ascontiguousarray(np.asarray(v, dtype=self.dtype).reshape(-1))
+
     def _ptr(self, a: np.ndarray) -> Any:
         return a.ctypes.data_as(self._real_p)
 
@@ -91,8 +96,8 @@ class HostFirmware:
     def step(self, y: Any, lam: Any) -> tuple[np.ndarray, str]:
         """One ``tmpc_step``; values are passed as they are (NaN, Inf and all), only their
         shapes are checked. Returns ``(u, status)``."""
-        yv = np.ascontiguousarray(np.asarray(y, dtype=self.dtype).reshape(-1))
-        lv = np.ascontiguousarray(np.asarray(lam, dtype=self.dtype).reshape(-1))
+        yv = self._flat(y)
+        lv = self._flat(lam)
         if yv.shape != (self.ny,) or lv.shape != (self.nv,):
             raise CodegenError(f"y must have shape ({self.ny},) and lam ({self.nv},); got "
                                f"{yv.shape} and {lv.shape}")
@@ -112,9 +117,9 @@ class HostFirmware:
         if not self.nr or not hasattr(self._lib, "tmpc_step_ref"):
             raise CodegenError("tmpc_step_ref is the tracking family's step; this firmware "
                                "was exported from another family (or nr was not given)")
-        yv = np.ascontiguousarray(np.asarray(y, dtype=self.dtype).reshape(-1))
-        lv = np.ascontiguousarray(np.asarray(lam, dtype=self.dtype).reshape(-1))
-        rv = np.ascontiguousarray(np.asarray(r, dtype=self.dtype).reshape(-1))
+        yv = self._flat(y)
+        lv = self._flat(lam)
+        rv = self._flat(r)
         if yv.shape != (self.ny,) or lv.shape != (self.nv,) or rv.shape != (self.nr,):
             raise CodegenError(f"y must have shape ({self.ny},), lam ({self.nv},) and r "
                                f"({self.nr},); got {yv.shape}, {lv.shape} and {rv.shape}")
@@ -136,9 +141,9 @@ class HostFirmware:
         if not hasattr(self._lib, "tmpc_act"):
             raise CodegenError("tmpc_act is the scheduled family's stage map; this firmware "
                                "was exported from a tube design")
-        x = np.ascontiguousarray(np.asarray(xhat, dtype=self.dtype).reshape(-1))
-        yv = np.ascontiguousarray(np.asarray(y, dtype=self.dtype).reshape(-1))
-        lv = np.ascontiguousarray(np.asarray(lam, dtype=self.dtype).reshape(-1))
+        x = self._flat(xhat)
+        yv = self._flat(y)
+        lv = self._flat(lam)
         if x.shape != (self.nx,) or yv.shape != (self.ny,) or lv.shape != (self.nv,):
             raise CodegenError(f"xhat must have shape ({self.nx},), y ({self.ny},) and lam "
                                f"({self.nv},); got {x.shape}, {yv.shape} and {lv.shape}")
