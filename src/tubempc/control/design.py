@@ -34,10 +34,27 @@ if TYPE_CHECKING:  # pragma: no cover
     from tubempc.tubes import TubeSequence, TubeStage
 
 __all__ = ["Design", "DesignStage", "OfflineTubeMPC", "MayneTubeMPC", "stage_problem",
-           "DesignQualityWarning", "assess_quality"]
+           "stage_indices", "parameter_box", "shrunk", "DesignQualityWarning", "assess_quality"]
 
 KIND_OFFLINE = "offline-tube"
 KIND_MAYNE = "mayne2006"
+
+
+class CertifiedStages:
+    """The summary every design family shares (a mixin of the frozen design dataclasses; it
+    adds no fields): its number of stages and its smallest certificate margin."""
+
+    stages: tuple[Any, ...]
+    certificate: tuple[InclusionCertificate, ...]
+
+    @property
+    def n_stages(self) -> int:
+        return len(self.stages)
+
+    @property
+    def min_margin(self) -> float:
+        """The smallest certificate margin (>= CERTIFICATE_MARGIN for a valid design)."""
+        return min((c.margin for c in self.certificate), default=float("inf"))
 
 
 @dataclass(frozen=True)
@@ -54,7 +71,7 @@ class DesignStage:
 
 
 @dataclass(frozen=True)
-class Design:
+class Design(CertifiedStages):
     """The product of the off-line phase (immutable).
 
     Attributes
@@ -93,15 +110,6 @@ class Design:
     certificate: tuple[InclusionCertificate, ...]
     safe_input: np.ndarray
     info: Mapping[str, Any] = field(default_factory=dict)
-
-    @property
-    def n_stages(self) -> int:
-        return len(self.stages)
-
-    @property
-    def min_margin(self) -> float:
-        """The smallest certificate margin (>= CERTIFICATE_MARGIN for a valid design)."""
-        return min((c.margin for c in self.certificate), default=float("inf"))
 
     def controller(self, xhat0: np.ndarray, stage: int = 1, *,
                    strict: bool = False) -> TubeMPCController:
@@ -153,7 +161,7 @@ class Design:
         return load_design(Path(path))
 
 
-def _parameter_box(state_region: Polytope, control_tube: Polytope) -> Polytope:
+def parameter_box(state_region: Polytope, control_tube: Polytope) -> Polytope:
     """A box containing every xhat the stage problem can accept: Xbar_i + Sb_i."""
     n = state_region.dim
     directions = np.vstack([np.eye(n), -np.eye(n)])
@@ -161,12 +169,35 @@ def _parameter_box(state_region: Polytope, control_tube: Polytope) -> Polytope:
     return Polytope.box(-h[n:], h[:n])
 
 
-def _shrunk(P: Polytope) -> Polytope:
+def shrunk(P: Polytope) -> Polytope:
     """P with every (normalised) half-space moved inward by CONSTRAINT_SHRINK (docs/theory.md,
     numerical soundness): a solver answer that violates the shrunk set by its primal tolerance
     still lies in P itself, where the certificate holds."""
     A, b = P.normalised
     return Polytope(A, b - CONSTRAINT_SHRINK)
+
+
+def stage_indices(n_stages: int, horizon: int, stage: int) -> list[int]:
+    """The 0-based stage whose sets bind the prediction step t = 0..horizon-1 of the stage-
+    ``stage`` (1-based) problem: ``min(stage + t, N) - 1``, the stage constraints indexed by
+    absolute time (shared by this problem and :func:`tubempc.tracking.problem.
+    tracking_stage_problem`).
+
+    Raises
+    ------
+    DimensionError
+        ``stage`` outside 1..N.
+    InfeasibleDesignError
+        (condition F1) ``stage + horizon < N``: only Xf_N is designed, and it is the terminal
+        set of stage i only when i + horizon >= N.
+    """
+    if not 1 <= stage <= n_stages:
+        raise DimensionError(f"stage must be in 1..{n_stages}, got {stage}")
+    if stage + horizon < n_stages:
+        raise InfeasibleDesignError(
+            f"horizon {horizon} with {n_stages} stages needs terminal sets of earlier stages; "
+            f"use horizon >= {n_stages - 1}", condition="F1")
+    return [min(stage + t, n_stages) - 1 for t in range(horizon)]
 
 
 def stage_problem(system: LPVSystem, stages: Sequence[TubeStage | DesignStage],
@@ -181,22 +212,14 @@ def stage_problem(system: LPVSystem, stages: Sequence[TubeStage | DesignStage],
     constraints are indexed by absolute time, so the shifted solution of stage i is feasible
     for stage i+1.
     """
-    n_stages = len(stages)
-    if not 1 <= stage <= n_stages:
-        raise DimensionError(f"stage must be in 1..{n_stages}, got {stage}")
-    if stage + horizon < n_stages:
-        # Only Xf_N is designed; it is the terminal set of stage i when i + n >= N.
-        raise InfeasibleDesignError(
-            f"horizon {horizon} with {n_stages} stages needs terminal sets of earlier stages; "
-            f"use horizon >= {n_stages - 1}", condition="F1")
-    index = [min(stage + t, n_stages) - 1 for t in range(horizon)]
+    index = stage_indices(len(stages), horizon, stage)
     return condensed_mpc(
         system.A_nominal, system.B_nominal, Q, R, P_f, horizon,
         state_sets=[stages[j].state_region for j in index],
         input_sets=[stages[j].input_region for j in index],
         terminal_set=terminal_set,
-        Theta=_parameter_box(stages[stage - 1].state_region, stages[stage - 1].control_tube),
-        initial_state_set=_shrunk(stages[stage - 1].control_tube))
+        Theta=parameter_box(stages[stage - 1].state_region, stages[stage - 1].control_tube),
+        initial_state_set=shrunk(stages[stage - 1].control_tube))
 
 
 def check_weight(M: ArrayLike, name: str, size: int, *, definite: bool) -> np.ndarray:

@@ -21,7 +21,13 @@ from typing import Any
 import numpy as np
 
 from tubempc._validation import as_scalar
-from tubempc.control.design import _check_initial_error, _check_tubes, check_stages, check_weight
+from tubempc.control.design import (
+    CertifiedStages,
+    _check_initial_error,
+    _check_tubes,
+    check_stages,
+    check_weight,
+)
 from tubempc.control.laws import ExplicitLaw
 from tubempc.errors import DimensionError, EmptySetError, InfeasibleDesignError
 from tubempc.mpqp import MPQP
@@ -63,7 +69,7 @@ class TrackingStage:
 
 
 @dataclass(frozen=True)
-class TrackingDesign:
+class TrackingDesign(CertifiedStages):
     """The product of :meth:`TrackingTubeMPC.design` (immutable).
 
     Attributes
@@ -107,17 +113,8 @@ class TrackingDesign:
     info: Mapping[str, Any] = field(default_factory=dict)
 
     @property
-    def n_stages(self) -> int:
-        return len(self.stages)
-
-    @property
     def n_reference(self) -> int:
         return self.steady.n_reference
-
-    @property
-    def min_margin(self) -> float:
-        """The smallest certificate margin (>= CERTIFICATE_MARGIN for a valid design)."""
-        return min((c.margin for c in self.certificate), default=float("inf"))
 
     def __repr__(self) -> str:
         s = self.system

@@ -22,21 +22,14 @@ from typing import Any
 
 import numpy as np
 
-from tubempc.errors import DimensionError, InfeasibleDesignError
+from tubempc.control.design import parameter_box, stage_indices
+from tubempc.control.design import shrunk as shrunk
 from tubempc.mpqp import MPQP
 from tubempc.sets import Polytope
-from tubempc.tolerances import CONSTRAINT_SHRINK
 
 from .steady import SteadyStateMap
 
 __all__ = ["tracking_stage_problem", "shrunk", "output_rows", "parameter_set"]
-
-
-def shrunk(P: Polytope) -> Polytope:
-    """P with every normalised half-space moved inward by CONSTRAINT_SHRINK (docs/theory.md,
-    numerical soundness)."""
-    A, b = P.normalised
-    return Polytope(A, b - CONSTRAINT_SHRINK)
 
 
 def output_rows(nx: int, nu: int, n_theta: int, horizon: int) -> np.ndarray:
@@ -49,13 +42,11 @@ def parameter_set(state_region: Polytope, control_tube: Polytope,
                   reference_range: Polytope) -> Polytope:
     """Box of xhat (Xbar_i + Sb_i: every estimate the stage accepts) times the reference
     range: the parameter set of the mpQP."""
-    n = state_region.dim
-    D = np.vstack([np.eye(n), -np.eye(n)])
-    h = state_region.support(D) + control_tube.support(D)
-    nr = reference_range.dim
-    A = np.block([[np.vstack([np.eye(n), -np.eye(n)]), np.zeros((2 * n, nr))],
+    box = parameter_box(state_region, control_tube)
+    n, nr = state_region.dim, reference_range.dim
+    A = np.block([[np.asarray(box.A), np.zeros((2 * n, nr))],
                   [np.zeros((reference_range.A.shape[0], n)), reference_range.A]])
-    return Polytope(A, np.concatenate([h, reference_range.b]))
+    return Polytope(A, np.concatenate([box.b, reference_range.b]))
 
 
 def tracking_stage_problem(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
@@ -68,13 +59,7 @@ def tracking_stage_problem(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.nd
     ``stages`` carry ``state_region``, ``input_region`` (already shrunk by the tube design)
     and ``control_tube`` (shrunk here); ``delta_posed`` is Delta shrunk by CONSTRAINT_SHRINK.
     """
-    N = len(stages)
-    if not 1 <= stage <= N:
-        raise DimensionError(f"stage must be in 1..{N}, got {stage}")
-    if stage + horizon < N:
-        raise InfeasibleDesignError(
-            f"horizon {horizon} with {N} stages needs terminal sets of earlier stages; use "
-            f"horizon >= {N - 1}", condition="F1")
+    index = stage_indices(len(stages), horizon, stage)
     nx, nu = B.shape
     nth, n = ss.n_theta, int(horizon)
     nz = nx + n * nu + nth
@@ -107,7 +92,7 @@ def tracking_stage_problem(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.nd
         rows_B.append(np.zeros((P.A.shape[0], nx + nr)))
 
     for t in range(n):
-        st = stages[min(stage + t, N) - 1]
+        st = stages[index[t]]
         add(st.state_region, Gx[t])
         add(st.input_region, Gu[t])
     add(delta_posed, Dx[n])
