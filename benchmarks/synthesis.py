@@ -9,8 +9,9 @@ For every system of :mod:`tubempc.systems.library` (and the report's case 3, fro
   regions, certificate) and the explicit laws (the mpQP solves);
 * ``scheduled``: ``ScheduledTubeMPC.design(system, Q, R, initial_error)`` with the automatic
   observer gains and transient length (:mod:`tubempc.scheduled.search`; its explicit laws are
-  part of the synthesis, so its time includes them), only where B is the same at every vertex
-  (otherwise the row says "not applicable: B varies with lambda");
+  part of the synthesis, so its time includes them); where B varies with lambda, on the model
+  of :func:`tubempc.scheduled.with_common_input` (one common B, the input's spread in W; the
+  row's family reads "scheduled (common B)");
 
 and prints a Markdown table, one row per system and family: certified or not (the failing
 condition if not), wall and CPU time, the stage-1 domain of attraction (D_1 for the scheduled
@@ -147,11 +148,15 @@ def scheduled_worker(name: str, bound_time: float,
     if known_bound and known_bound.get("bound_volume") is not None:
         out.update(known_bound)
         print(json.dumps(out), flush=True)
-    elif all(np.array_equal(b, B[0]) for b in B[1:]):
+    else:  # the bound of the real system, whatever the design model
         _bound(system, cfg, bound_time, out)
     if any(not np.array_equal(b, B[0]) for b in B[1:]):
-        out.update(applicable=False)
-        return out
+        # B varies: design for one common B with the input's spread in W (docs/theory.md,
+        # "B(theta) varying"); the design holds for the original system
+        from tubempc.scheduled import with_common_input
+
+        system = with_common_input(system)
+        out.update(family="scheduled (common B)")
     Q = np.diag(np.broadcast_to(np.asarray(cfg.get("q", 1.0), dtype=float), (system.nx,)))
     R = cfg["r"] * np.eye(system.nu)
     e = np.broadcast_to(np.asarray(cfg["initial_error"], dtype=float), (system.nx,))
@@ -259,7 +264,7 @@ def row(r: dict[str, Any], timeout: float) -> str:
                   + (f"; W, V x {r['feasible_scale']:.3g} certifies"
                      if r.get("feasible_scale") is not None else ""))
         ratio = domain = regions = "-"
-    law = ("incl." if r.get("family") == "scheduled" and r.get("certified")
+    law = ("incl." if str(r.get("family")).startswith("scheduled") and r.get("certified")
            else _num(r.get("law_wall"), ".1f"))
     margin = _num(r.get("min_margin"), ".2g")
     return (f"{head} | {status} | {r['wall']:.1f} | {r['cpu']:.1f} | "
