@@ -43,6 +43,26 @@ horizon or stages), and its own keys live in ``[scheduled]``::
 Without ``observer_gains`` (or ``transient``) the design is asked for with
 ``observer_gains=None`` (``transient=None``): chosen by the family's own synthesis
 (:mod:`tubempc.scheduled.search`), which aims at making ``starts`` feasible.
+
+The tracking family (:class:`tubempc.tracking.TrackingTubeMPC`, docs/theory.md "Tracking") is
+asked for with ``family = "tracking"``; its ``[design]`` has Q (positive definite), R,
+initial_error and optionally safe_input, the tubes are designed by
+:func:`tubempc.tubes.design_tubes` with the ``[tubes]`` options as for the tube family, and its
+own keys live in ``[tracking]``::
+
+    [design]
+    family = "tracking"
+    Q = [[1, 0], [0, 1]]
+    R = [[0.01]]
+    initial_error = { lower = [-0.5, -0.5], upper = [0.5, 0.5] }
+
+    [tracking]
+    reference_range = { lower = [-30], upper = [3] }   # a bounded box or { A, b } in R^nr
+    offset_weight = [[10]]                 # T (nr, nr), positive definite
+    tracked = [[1, 0]]                     # optional: E (nr, nx) (default: C at the nominal)
+    stages = 5                             # 1..MAX_HORIZON
+    horizon = 10                           # optional (default 10)
+    terminal_fraction = 0.5                # optional, in (0, 1] (default 0.5)
 """
 
 from __future__ import annotations
@@ -55,20 +75,26 @@ from typing import Any
 from tubempc.errors import EmptySetError, SpecError, TubeMPCError
 from tubempc.tolerances import MAX_HORIZON
 
-__all__ = ["DesignSpec", "read_spec", "parse_spec", "FAMILIES", "METHOD_SCHEDULED"]
+__all__ = ["DesignSpec", "read_spec", "parse_spec", "FAMILIES", "METHOD_SCHEDULED",
+           "METHOD_TRACKING"]
 
-_SECTIONS = {"system", "design", "tubes", "scheduled"}
+_SECTIONS = {"system", "design", "tubes", "scheduled", "tracking"}
 _SYSTEM_KEYS = {"A", "B", "C", "X", "U", "W", "V", "nominal"}
 _DESIGN_KEYS = {"family", "method", "Q", "R", "horizon", "stages", "initial_error",
                 "safe_input"}
 _METHODS = ("offline-tube", "mayne2006")
 #: ``[design] family``: the tube family (OfflineTubeMPC / the Mayne baseline, by ``method``)
-#: or the scheduled family (ScheduledTubeMPC, options in ``[scheduled]``).
-FAMILIES = ("tube", "scheduled")
+#: or the scheduled family (ScheduledTubeMPC, options in ``[scheduled]``) or the tracking
+#: family (TrackingTubeMPC, options in ``[tracking]``, tube options in ``[tubes]``).
+FAMILIES = ("tube", "scheduled", "tracking")
 _SCHEDULED_KEYS = ("observer_gains", "transient", "horizon", "state_bounds", "terminal_region",
                    "starts")
 #: What ``DesignSpec.method`` holds for the scheduled family (its design kind).
 METHOD_SCHEDULED = "scheduled-tube"
+_TRACKING_KEYS = ("reference_range", "offset_weight", "tracked", "horizon", "stages",
+                  "terminal_fraction")
+#: What ``DesignSpec.method`` holds for the tracking family (its design kind).
+METHOD_TRACKING = "tracking-tube"
 
 
 @dataclass(frozen=True)
@@ -77,7 +103,10 @@ class DesignSpec:
 
     ``family`` is ``"tube"`` (``method`` ``"offline-tube"`` or ``"mayne2006"``, options in
     ``tube_options``) or ``"scheduled"`` (``method`` ``"scheduled-tube"``, options in
-    ``scheduled_options``: the keyword arguments of :meth:`tubempc.ScheduledTubeMPC.design`).
+    ``scheduled_options``: the keyword arguments of :meth:`tubempc.ScheduledTubeMPC.design`)
+    or ``"tracking"`` (``method`` ``"tracking-tube"``, options in ``tracking_options``: the
+    keyword arguments of :meth:`tubempc.tracking.TrackingTubeMPC.design`, tube options in
+    ``tube_options``).
     """
 
     system: Any
@@ -86,6 +115,7 @@ class DesignSpec:
     tube_options: dict[str, Any]
     family: str = "tube"
     scheduled_options: dict[str, Any] = field(default_factory=dict)
+    tracking_options: dict[str, Any] = field(default_factory=dict)
 
     def build(self, progress: Any = None, synthesis_progress: Any = None,
               mapper: Any = None) -> Any:
@@ -108,6 +138,18 @@ class DesignSpec:
                 opts["progress"] = synthesis_progress
             return ScheduledTubeMPC.design(self.system, d["Q"], d["R"], d["initial_error"],
                                            safe_input=d.get("safe_input"), **opts)
+        if self.family == "tracking":
+            from tubempc.tracking import TrackingTubeMPC
+
+            tube_options = dict(self.tube_options)
+            if mapper is not None:
+                tube_options["search_options"] = dict(tube_options.get("search_options")
+                                                      or {}, mapper=mapper)
+            # TrackingTubeMPC.design's own ``progress`` is the mpQP one: design_tubes's
+            # synthesis progress cannot reach through its **tube_options (same name)
+            return TrackingTubeMPC.design(self.system, d["Q"], d["R"], d["initial_error"],
+                                          safe_input=d.get("safe_input"), progress=progress,
+                                          **self.tracking_options, **tube_options)
         common = dict(safe_input=d.get("safe_input"), **self.tube_options)
         if mapper is not None:
             common["search_options"] = dict(common.get("search_options") or {}, mapper=mapper)
@@ -213,10 +255,15 @@ def parse_spec(text: str, path: str = "<spec>") -> DesignSpec:
         _check_scheduled_layout(text, path, data, design_data)
         method = METHOD_SCHEDULED
         needed = ["Q", "R", "initial_error"]
+    elif family == "tracking":
+        _check_tracking_layout(text, path, data, design_data)
+        method = METHOD_TRACKING
+        needed = ["Q", "R", "initial_error"]
     else:
-        if "scheduled" in data:
-            raise _error(text, path, "scheduled", None, "the [scheduled] section needs "
-                         'family = "scheduled" in [design]')
+        for other in ("scheduled", "tracking"):
+            if other in data:
+                raise _error(text, path, other, None, f"the [{other}] section needs "
+                             f'family = "{other}" in [design]')
         method = design_data.pop("method", "offline-tube")
         if method not in _METHODS:
             raise _error(text, path, "method", "design", f"must be one of {_METHODS}, got "
@@ -254,13 +301,17 @@ def parse_spec(text: str, path: str = "<spec>") -> DesignSpec:
         raise SpecError(f"{path}: [system] is not a valid LPV system: {exc}") from exc
     from tubempc.control.design import check_weight
 
-    for key, size, definite in (("Q", system.nx, False), ("R", system.nu, True)):
+    # the tracking family's convergence argument needs Q positive definite (docs/theory.md)
+    for key, size, definite in (("Q", system.nx, family == "tracking"),
+                                ("R", system.nu, True)):
         try:
             design_data[key] = check_weight(design_data[key], key, size, definite=definite)
         except TubeMPCError as exc:
             raise _error(text, path, key, "design", str(exc)) from exc
     scheduled_options = _scheduled_options(text, path, data.get("scheduled", {}), system) \
         if family == "scheduled" else {}
+    tracking_options = _tracking_options(text, path, data.get("tracking", {}), system) \
+        if family == "tracking" else {}
     tube_options = dict(data.get("tubes", {}))
     if tube_options:
         import inspect
@@ -277,7 +328,8 @@ def parse_spec(text: str, path: str = "<spec>") -> DesignSpec:
                              f"unknown tube option; expected one of {allowed}")
     return DesignSpec(system=system, method=method, design=design_data,
                       tube_options=tube_options, family=family,
-                      scheduled_options=scheduled_options)
+                      scheduled_options=scheduled_options,
+                      tracking_options=tracking_options)
 
 
 def _shown(value: Any) -> str:
@@ -299,6 +351,9 @@ def _check_scheduled_layout(text: str, path: str, data: dict[str, Any],
     if "tubes" in data:
         raise _error(text, path, "tubes", None, "the [tubes] options belong to the tube "
                      "family; the scheduled family reads [scheduled]")
+    if "tracking" in data:
+        raise _error(text, path, "tracking", None, "the [tracking] section belongs to the "
+                     "tracking family; the scheduled family reads [scheduled]")
 
 
 def _scheduled_options(text: str, path: str, section: Any, system: Any) -> dict[str, Any]:
@@ -370,3 +425,92 @@ def read_spec(path: str | Path) -> DesignSpec:
     except OSError as exc:
         raise SpecError(f"cannot read spec file {p}: {exc}") from exc
     return parse_spec(text, str(p))
+
+
+def _check_tracking_layout(text: str, path: str, data: dict[str, Any],
+                           design_data: dict[str, Any]) -> None:
+    """The tube family's [design] keys that the tracking family reads from [tracking]."""
+    for key in ("method", "horizon", "stages"):
+        if key in design_data:
+            why = ("the tracking family has no method (family = \"tracking\" is it)"
+                   if key == "method" else f"the tracking family's {key} goes in [tracking]")
+            raise _error(text, path, key, "design", f"not a key of the tracking family "
+                         f"(got {_shown(design_data[key])}): {why}")
+    if "scheduled" in data:
+        raise _error(text, path, "scheduled", None, "the [scheduled] section belongs to the "
+                     "scheduled family; the tracking family reads [tracking] and [tubes]")
+    if "tracking" not in data:
+        raise SpecError(f"{path}: missing section [tracking] (family = \"tracking\" needs "
+                        "reference_range, offset_weight and stages there)")
+
+
+def _tracking_options(text: str, path: str, section: Any, system: Any) -> dict[str, Any]:
+    """The keyword arguments of TrackingTubeMPC.design from ``[tracking]``, checked."""
+    import numpy as np
+
+    from tubempc.control.design import check_weight
+    from tubempc.tracking.steady import steady_state_map
+
+    if not isinstance(section, dict):
+        raise _error(text, path, "tracking", None, "must be a section [tracking]")
+    for key in section:
+        if key not in _TRACKING_KEYS:
+            raise _error(text, path, key, "tracking",
+                         f"unknown key; expected one of {sorted(_TRACKING_KEYS)}")
+    for key in ("reference_range", "offset_weight", "stages"):
+        if key not in section:
+            raise SpecError(f"{path}: [tracking] is missing key '{key}'")
+    out: dict[str, Any] = {}
+    for key in ("horizon", "stages"):
+        if key in section:
+            value = section[key]
+            if not isinstance(value, int) or isinstance(value, bool) \
+                    or not 1 <= value <= MAX_HORIZON:
+                raise _error(text, path, key, "tracking",
+                             f"must be an integer in 1..{MAX_HORIZON}, got {_shown(value)}")
+            out[key] = value
+    if "terminal_fraction" in section:
+        value = section["terminal_fraction"]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                or not 0.0 < value <= 1.0:
+            raise _error(text, path, "terminal_fraction", "tracking",
+                         f"must be a number in (0, 1], got {_shown(value)}")
+        out["terminal_fraction"] = float(value)
+    E = np.asarray(system.C_nominal, dtype=float)
+    if "tracked" in section:
+        value = section["tracked"]
+        try:
+            E = np.array(value, dtype=float)
+        except (TypeError, ValueError):
+            E = None
+        if E is None or E.ndim != 2 or E.shape[1] != system.nx or E.shape[0] < 1 \
+                or not np.all(np.isfinite(E)):
+            got = "not a numeric matrix" if E is None else f"shape {E.shape}"
+            raise _error(text, path, "tracked", "tracking",
+                         f"must be a finite (nr, {system.nx}) matrix (one row per tracked "
+                         f"output); got {got}: {_shown(value)}")
+        try:
+            steady_state_map(system.A_nominal, system.B_nominal, E)
+        except TubeMPCError as exc:
+            raise _error(text, path, "tracked", "tracking", str(exc)) from exc
+        out["tracked"] = E
+    nr = E.shape[0]
+    try:
+        out["offset_weight"] = check_weight(section["offset_weight"], "offset_weight", nr,
+                                            definite=True)
+    except TubeMPCError as exc:
+        raise _error(text, path, "offset_weight", "tracking", str(exc)) from exc
+    try:
+        P = _polytope(section["reference_range"], "reference_range")
+    except (TypeError, TubeMPCError) as exc:
+        raise _error(text, path, "reference_range", "tracking", str(exc)) from exc
+    if P.dim != nr:
+        raise _error(text, path, "reference_range", "tracking",
+                     f"must be a set in R^{nr} (the tracked outputs), got one in R^{P.dim}: "
+                     f"{_shown(section['reference_range'])}")
+    if not P.is_bounded:
+        raise _error(text, path, "reference_range", "tracking",
+                     f"must be bounded (the laws are solved over it); got "
+                     f"{_shown(section['reference_range'])}")
+    out["reference_range"] = P
+    return out

@@ -1,4 +1,7 @@
-"""Describe a Design for people (``tubempc info``): sets, regions, certificate margins."""
+"""Describe a Design for people (``tubempc info``): sets, regions, certificate margins.
+
+Tube, scheduled and tracking designs alike; ``describe(design)["family"]`` says which.
+"""
 
 from __future__ import annotations
 
@@ -79,10 +82,56 @@ def _describe_scheduled(design: ScheduledDesign) -> dict[str, Any]:
     }
 
 
+def _describe_tracking(design: Any) -> dict[str, Any]:
+    """describe() of a tracking design (docs/theory.md, "Tracking"): the stages' laws in
+    (xhat, r) and tubes, the reference range, the admissible steady states Theta_s (as the
+    steady states (xs, us) = (Mx, Mu) theta and tracked outputs G theta they stand for) and the
+    certificate (tube conditions and TR-*)."""
+    sysm = design.system
+    steady = design.steady
+    V = np.asarray(design.theta_set.vertices, dtype=float)
+    stages = []
+    for st in design.stages:
+        entry: dict[str, Any] = {"stage": st.index, "L": np.asarray(st.L).tolist(),
+                                 "K": np.asarray(st.K).tolist(),
+                                 "norm_L_2": float(np.linalg.norm(st.L, 2)),
+                                 "law": st.law.kind, "regions": int(st.law.n_regions)}
+        for name in ("estimation_tube", "control_tube", "state_region", "input_region"):
+            entry[name] = _set_summary(getattr(st, name))
+        stages.append(entry)
+
+    def extent(M: np.ndarray) -> list[list[float]]:
+        # the box of M theta over Theta_s: Theta_s is a polytope, so its vertices bound it
+        img = V @ np.asarray(M, dtype=float).T
+        return [np.round(img.min(axis=0), 6).tolist(), np.round(img.max(axis=0), 6).tolist()]
+
+    return {
+        "kind": design.kind, "family": "tracking", "nx": sysm.nx, "nu": sysm.nu,
+        "ny": sysm.ny, "vertices": sysm.n_vertices, "horizon": design.horizon,
+        "n_stages": design.n_stages, "n_reference": design.n_reference,
+        "tracked": np.asarray(steady.tracked).tolist(),
+        "offset_weight": np.asarray(design.offset_weight).tolist(),
+        "terminal_fraction": float(design.terminal_fraction),
+        "stages": stages,
+        "reference_range": _set_summary(design.reference_range),
+        "admissible_steady_states": {
+            "set": "Theta_s", "n_theta": int(V.shape[1]), "constraints":
+                int(design.theta_set.A.shape[0]), "vertices": np.round(V, 6).tolist(),
+            "tracked_output": extent(steady.G), "state": extent(steady.Mx),
+            "input": extent(steady.Mu)},
+        "terminal_set": _set_summary(design.terminal_set),
+        "delta": _set_summary(design.delta),
+        "certificate": _certificate_summary(design),
+        "info": dict(design.info),
+    }
+
+
 def describe(design: Design | ScheduledDesign) -> dict[str, Any]:
-    """A JSON-able summary of ``design`` (either family: ``family`` says which)."""
+    """A JSON-able summary of ``design`` (any family: ``family`` says which)."""
     if getattr(design, "kind", None) == "scheduled-tube":
         return _describe_scheduled(design)
+    if getattr(design, "kind", None) == "tracking-tube":
+        return _describe_tracking(design)
     stages = []
     for i, st in enumerate(design.stages, start=1):
         entry: dict[str, Any] = {
@@ -151,10 +200,39 @@ def _format_scheduled(info: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _format_tracking(info: dict[str, Any]) -> str:
+    lines = [f"design: {info['kind']}  (family tracking; nx={info['nx']}, nu={info['nu']}, "
+             f"ny={info['ny']}, {info['vertices']} vertices, horizon {info['horizon']}, "
+             f"{info['n_stages']} stages, {info['n_reference']} tracked output(s) "
+             f"E = {info['tracked']}, T = {info['offset_weight']}, terminal fraction "
+             f"{info['terminal_fraction']:.4g})"]
+    for st in info["stages"]:
+        lines.append(f"  stage {st['stage']}: |L|_2 = {st['norm_L_2']:.4f}, K = {st['K']}, "
+                     f"law {st['law']} in (xhat, r), {st['regions']} regions")
+        for name in ("estimation_tube", "control_tube", "state_region", "input_region"):
+            lines.append(_set_line(name, st[name]))
+    rr = info["reference_range"]
+    lines.append(f"reference range: {rr['constraints']} constraints, box {rr['box'][0]} .. "
+                 f"{rr['box'][1]}")
+    ss = info["admissible_steady_states"]
+    lines.append(f"admissible steady states Theta_s: {ss['constraints']} constraints, "
+                 f"{len(ss['vertices'])} vertices; tracked output G theta in "
+                 f"{ss['tracked_output'][0]} .. {ss['tracked_output'][1]}, xs in "
+                 f"{ss['state'][0]} .. {ss['state'][1]}, us in {ss['input'][0]} .. "
+                 f"{ss['input'][1]} (a reference outside is unreachable: the loop goes to the "
+                 "closest admissible steady state)")
+    lines.append("terminal set Xf:" + _set_line("", info["terminal_set"])[20:])
+    lines.append("Delta (alpha Xf):" + _set_line("", info["delta"])[20:])
+    lines += _certificate_lines(info["certificate"])
+    return "\n".join(lines)
+
+
 def format_description(info: dict[str, Any]) -> str:
     """Render :func:`describe`'s output as text."""
     if info.get("family") == "scheduled":
         return _format_scheduled(info)
+    if info.get("family") == "tracking":
+        return _format_tracking(info)
     lines = [f"design: {info['kind']}  (nx={info['nx']}, nu={info['nu']}, ny={info['ny']}, "
              f"{info['vertices']} vertices, horizon {info['horizon']}, "
              f"{len(info['stages'])} stage(s))"]
