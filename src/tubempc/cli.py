@@ -74,7 +74,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="spread the tube synthesis's candidate screening over a running Dask "
                         "scheduler (e.g. tcp://127.0.0.1:8786)")
 
-    s = sub.add_parser("simulate", help="simulate a saved design (either family) on its LPV "
+    s = sub.add_parser("simulate", help="simulate a saved design (any family) on its LPV "
                                         "model")
     s.add_argument("design", type=Path, help="a design.json")
     s.add_argument("--x0", type=_vector, required=True,
@@ -86,6 +86,13 @@ def _parser() -> argparse.ArgumentParser:
                    choices=["constant", "random", "vertex", "adversarial"],
                    help="uncertainty scenario for lam, w, v (default random)")
     s.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    s.add_argument("--reference", type=_vector, default=None,
+                   help="tracking designs only (and required for them): the reference levels, "
+                        "nr numbers per level, e.g. --reference=-10,3,-25,0 (one tracked "
+                        "output: four levels)")
+    s.add_argument("--reference-period", type=int, default=None, metavar="N",
+                   help="samples per reference level (default: the steps spread evenly over "
+                        "the levels; the last level holds to the end)")
     s.add_argument("--out", type=Path, default=Path("out/simulate"),
                    help="output folder (default out/simulate): summary.json, trajectory.csv, "
                         "trajectory.png")
@@ -162,6 +169,13 @@ def _cmd_design(args: argparse.Namespace) -> int:
     quality = design.info.get("quality")
     if quality is not None:
         print(f"quality: {quality['summary']}")
+    if spec.family == "tracking":
+        V = design.theta_set.vertices @ design.steady.G.T
+        print(f"tracking: {design.n_stages} stages (horizon {design.horizon}), regions "
+              f"{[st.law.n_regions for st in design.stages]}; reference range box "
+              f"{[b.tolist() for b in design.reference_range.bounding_box()]}; admissible "
+              f"tracked outputs G theta in {V.min(axis=0).tolist()} .. "
+              f"{V.max(axis=0).tolist()}")
     if spec.family == "scheduled":
         D1 = design.stages[0].domain
         volume = f", D_1 volume {D1.volume:.4g}" if D1.dim <= 3 else ""
@@ -193,20 +207,72 @@ def _start_vectors(args: argparse.Namespace, design: Design) -> tuple[np.ndarray
     return x0, xhat0
 
 
+def _reference_levels(args: argparse.Namespace, design: Design) -> tuple[np.ndarray, int]:
+    """``--reference`` as levels (L, nr), each checked to lie in the design's reference range,
+    and ``--reference-period`` (default: the steps spread evenly over the levels)."""
+    import numpy as np
+
+    tracking = getattr(design, "kind", None) == "tracking-tube"
+    if not tracking:
+        if args.reference is not None or args.reference_period is not None:
+            raise DimensionError(f"--reference and --reference-period are for tracking "
+                                 f"designs; {args.design} is a {design.kind} design")
+        return np.zeros((0, 0)), 0
+    nr = design.n_reference
+    if not args.reference:
+        raise DimensionError(f"--reference is required for a tracking design ({nr} number(s) "
+                             "per level, e.g. --reference=-10,3,-25,0 for one tracked output)")
+    values = np.asarray(args.reference, dtype=float)
+    if values.size % nr:
+        raise DimensionError(f"--reference must hold {nr} number(s) per level (the tracked "
+                             f"outputs); got {values.size}: {values.tolist()}")
+    levels = values.reshape(-1, nr)
+    A, b = design.reference_range.normalised
+    for i, r in enumerate(levels):
+        excess = float(np.max(A @ r - b))
+        if excess > 0:
+            lo, hi = design.reference_range.bounding_box()
+            raise DimensionError(f"--reference level {i + 1} = {r.tolist()} is outside the "
+                                 f"design's reference range (box {lo.tolist()} .. "
+                                 f"{hi.tolist()}) by {excess:.3g}; the laws are solved only "
+                                 "over that range")
+    if args.reference_period is None:
+        period = -(-args.steps // len(levels))
+    elif not 1 <= args.reference_period <= 100_000:
+        raise DimensionError(f"--reference-period must be in 1..100000, got "
+                             f"{args.reference_period}")
+    else:
+        period = args.reference_period
+    return levels, period
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
     import numpy as np
 
     from tubempc.control.storage import load_any_design
     from tubempc.sim import LPVPlant, simulate
-    from tubempc.sim.outputs import family_notes, plot_run, run_summary, write_trajectory_csv
+    from tubempc.sim.outputs import (
+        family_notes,
+        plot_run,
+        run_summary,
+        tracking_notes,
+        write_trajectory_csv,
+    )
     from tubempc.sim.scenarios import scenario_for
 
     check_output_files(args.out, _SIM_FILES)
     if args.steps < 1 or args.steps > 100_000:
         raise DimensionError(f"--steps must be in 1..100000, got {args.steps}")
     design = load_any_design(args.design)
+    levels, period = _reference_levels(args, design)
     x0, xhat0 = _start_vectors(args, design)
     controller = design.controller(xhat0)
+    loop = None
+    if levels.size:
+        from tubempc.tracking import ReferenceLoop
+
+        signal = levels[np.minimum(np.arange(args.steps) // period, len(levels) - 1)]
+        controller = loop = ReferenceLoop(controller, signal)
     sc = scenario_for(args.scenario, design, controller)
     result = simulate(LPVPlant(design.system), controller, x0, xhat0, args.steps, sc,
                       rng=np.random.default_rng(args.seed))
@@ -215,14 +281,17 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
                           xhat0=xhat0, files=dict(zip(("summary", "trajectory", "figure"),
                                                       _SIM_FILES, strict=True)))
     summary.update(family_notes(design, result, xhat0))
+    if loop is not None:
+        summary.update(tracking_notes(design, result, loop, levels, period))
     args.out.mkdir(parents=True, exist_ok=True)
     from tubempc._json import write_json
 
     write_json(args.out / "summary.json", summary)
-    write_trajectory_csv(result, args.out / "trajectory.csv")
+    write_trajectory_csv(result, args.out / "trajectory.csv", loop=loop)
     plot_run(result, args.out / "trajectory.png",
-             title=f"{args.scenario} scenario, seed {args.seed}")
-    short = {k: v for k, v in summary.items() if k not in ("status", "stage", "files")}
+             title=f"{args.scenario} scenario, seed {args.seed}", loop=loop)
+    short = {k: v for k, v in summary.items()
+             if k not in ("status", "stage", "files", "reference", "theta")}
     print(dumps(short))
     print(f"written to {args.out}: {', '.join(_SIM_FILES)}")
     start = summary.get("start_margin")

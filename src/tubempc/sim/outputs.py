@@ -8,7 +8,11 @@
 - :func:`write_trajectory_csv` - one row per time step ``k = 0..T`` with ``x1..xn``,
   ``xhat1..``, ``xbar1..``, ``ubar1..``, ``u1..``, ``y1..``, ``lam1..``, ``w1..``, ``v1..``,
   the stage, the status and the per-step margins (the last row, the final state, has only
-  ``x`` and ``xhat``);
+  ``x`` and ``xhat``); for a tracking run (``loop=``, a
+  :class:`tubempc.tracking.ReferenceLoop`) also the reference ``r1..`` and the artificial
+  steady state ``theta1..`` of every step;
+- :func:`tracking_notes` - for a tracking run, each reference level with the closest
+  admissible steady state the loop converges to and the offset reached at the level's end;
 - :func:`plot_run` - the state plane with the tubes (Fig. 4.4's style) and the inputs over time
   (Fig. 4.5's style) in one figure.
 """
@@ -27,7 +31,7 @@ from tubempc._files import atomic_write_bytes
 from tubempc.sim.result import MARGIN_CONVENTION, SimulationResult
 
 __all__ = ["run_summary", "write_trajectory_csv", "plot_run", "run_figure", "family_notes",
-           "SUMMARY_FORMAT"]
+           "tracking_notes", "SUMMARY_FORMAT"]
 
 SUMMARY_FORMAT = "tubempc-simulation"
 
@@ -106,20 +110,57 @@ def family_notes(design: Any, result: SimulationResult, xhat0: Any) -> dict[str,
                                  "(the trajectory's xbar is 0 and ubar is u)"}
 
 
+def _finite(values: Any) -> list[float | None]:
+    return [float(v) if np.isfinite(v) else None for v in np.asarray(values, float).ravel()]
+
+
+def tracking_notes(design: Any, result: SimulationResult, loop: Any, levels: np.ndarray,
+                   period: int) -> dict[str, Any]:
+    """Keys a tracking run's summary adds (docs/theory.md, "Tracking"): each reference level
+    r, its steps, the closest admissible tracked output G theta_s(r) (the loop converges there;
+    ``reachable`` when it equals r up to ``offset_to_reference``), and at the level's last
+    step the tracked output E x and its distance to G theta_s(r) (inf-norm)."""
+    E, G = np.asarray(design.steady.tracked), np.asarray(design.steady.G)
+    T = result.n_steps
+    out = []
+    for i, r in enumerate(np.asarray(levels, dtype=float)):
+        start, stop = i * period, (i + 1) * period if i + 1 < len(levels) else T
+        stop = min(stop, T)
+        target = G @ design.closest_admissible(r)
+        entry: dict[str, Any] = {
+            "level": i + 1, "reference": r.tolist(), "steps": [start, stop] if start < stop
+            else None, "closest_admissible_output": target.tolist(),
+            "offset_to_reference": float(np.max(np.abs(target - r)))}
+        if start < stop:
+            y_end = E @ result.x[stop]
+            entry["tracked_output_at_end"] = _finite(y_end)
+            entry["distance_to_closest_at_end"] = float(np.max(np.abs(y_end - target))) \
+                if np.all(np.isfinite(y_end)) else None
+        out.append(entry)
+    return {"family": "tracking", "reference_period": int(period), "reference_levels": out,
+            "reference": [_finite(r) for r in loop.references],
+            "theta": [_finite(t) for t in loop.thetas]}
+
+
 def _cell(v: Any) -> str:
     if isinstance(v, (float, np.floating)):
         return "" if not np.isfinite(v) else repr(float(v))
     return str(v)
 
 
-def write_trajectory_csv(result: SimulationResult, path: str | Path) -> Path:
-    """Write the run step by step as CSV (header row; empty cells where a value is undefined)."""
+def write_trajectory_csv(result: SimulationResult, path: str | Path, *,
+                         loop: Any = None) -> Path:
+    """Write the run step by step as CSV (header row; empty cells where a value is undefined);
+    with ``loop`` (a tracking run's ReferenceLoop) also the columns ``r*`` and ``theta*``."""
     path = Path(path)
     T = result.n_steps
     blocks: list[tuple[str, np.ndarray, bool]] = [
         ("x", result.x, True), ("xhat", result.xhat, True), ("xbar", result.xbar, False),
         ("ubar", result.ubar, False), ("u", result.u, False), ("y", result.y, False),
         ("lam", result.lam, False), ("w", result.w, False), ("v", result.v, False)]
+    if loop is not None:
+        blocks += [("r", np.asarray(loop.references, dtype=float).reshape(T, -1), False),
+                   ("theta", np.asarray(loop.thetas, dtype=float).reshape(T, -1), False)]
     header = ["k"]
     for name, arr, _ in blocks:
         header += [f"{name}{j + 1}" for j in range(arr.shape[1])]
@@ -145,26 +186,30 @@ def write_trajectory_csv(result: SimulationResult, path: str | Path) -> Path:
     return path
 
 
-def plot_run(result: SimulationResult, path: str | Path, *, title: str = "") -> Path:
+def plot_run(result: SimulationResult, path: str | Path, *, title: str = "",
+             loop: Any = None) -> Path:
     """Write :func:`run_figure` to ``path``; the format follows its suffix (``.png``,
     ``.svg``, ``.pdf``)."""
     import matplotlib.pyplot as plt
 
     path = Path(path)
-    fig = run_figure(result, title=title)
+    fig = run_figure(result, title=title, loop=loop)
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return path
 
 
-def run_figure(result: SimulationResult, *, title: str = "") -> Any:
+def run_figure(result: SimulationResult, *, title: str = "", loop: Any = None) -> Any:
     """The state plane (with the tubes; legend below, off the data) and the inputs of the
-    run over time, as one matplotlib Figure."""
+    run over time, as one matplotlib Figure; a tracking run (``loop``) shows the tracked
+    outputs against the reference and the artificial steady state over time instead."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    if loop is not None:
+        return _tracking_run_figure(result, loop, title)
     if getattr(result.tubes, "kind", None) == "scheduled-tube" and result.x.shape[1] >= 2:
         return _scheduled_run_figure(result, title)
     nu = result.u.shape[1]
@@ -258,6 +303,47 @@ def _scheduled_run_figure(result: SimulationResult, title: str) -> Any:
             axu.plot([], [], color="0.4", lw=0.8, ls="--", label="bounds of U")
             axu.legend(loc="upper left", bbox_to_anchor=(0.0, -0.22), ncol=2, fontsize=8,
                        frameon=False)
+    if result.stop_reason:
+        fig.text(0.5, 0.01, f"stopped: {result.stop_reason}", ha="center", fontsize=8,
+                 color="tab:red")
+    fig.tight_layout()
+    return fig
+
+
+def _tracking_run_figure(result: SimulationResult, loop: Any, title: str) -> Any:
+    """Tracked outputs E x_k, references r_k and G theta_k over time, then the inputs."""
+    import matplotlib.pyplot as plt
+
+    design = loop.controller.design
+    E, G = np.asarray(design.steady.tracked), np.asarray(design.steady.G)
+    T = result.n_steps
+    refs = np.asarray(loop.references, dtype=float).reshape(T, -1)
+    thetas = np.asarray(loop.thetas, dtype=float).reshape(T, -1)
+    nr, nu = refs.shape[1], result.u.shape[1]
+    fig, axes = plt.subplots(nr + nu, 1, figsize=(9, 2.4 * (nr + nu)), sharex=True,
+                             squeeze=False)
+    k = np.arange(T)
+    lo, hi = design.reference_range.bounding_box()
+    for c in range(nr):
+        ax = axes[c, 0]
+        ax.step(k, refs[:, c], where="post", color="0.45", ls="--", label=f"reference r{c + 1}")
+        ax.plot(k, thetas @ G[c], color="C1", label=r"$G\theta$ (artificial steady state)")
+        ax.plot(np.arange(T + 1), result.x[:T + 1] @ E[c], color="C0",
+                label=f"tracked output {c + 1} (E x)")
+        ax.axhline(hi[c], color="k", lw=0.6, ls=":")
+        ax.axhline(lo[c], color="k", lw=0.6, ls=":")
+        ax.set_ylabel(f"output {c + 1}")
+        ax.legend(fontsize=7, loc="best")
+    for c in range(nu):
+        ax = axes[nr + c, 0]
+        ax.step(k, result.u[:T, c], where="post", color="C3", label=f"u{c + 1}")
+        ulo, uhi = design.system.U.bounding_box()
+        ax.axhline(uhi[c], color="k", lw=0.8)
+        ax.axhline(ulo[c], color="k", lw=0.8)
+        ax.set_ylabel(f"u{c + 1}")
+    axes[-1, 0].set_xlabel("k")
+    axes[0, 0].set_title((title + ": " if title else "") + "tracking (dotted: reference range; "
+                         "solid in u: U)", fontsize=10)
     if result.stop_reason:
         fig.text(0.5, 0.01, f"stopped: {result.stop_reason}", ha="center", fontsize=8,
                  color="tab:red")
