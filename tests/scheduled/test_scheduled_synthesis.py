@@ -151,9 +151,9 @@ def test_too_much_noise_names_a_scale_that_really_certifies():
     c = err.feasible_scale
     assert c is not None and 0 < c < 1
     assert f"{c:.3g}" in str(err)
-    from tubempc.tubes.search import _noise_scaled
+    from tubempc.tubes.noise_scale import noise_scaled
 
-    d = ScheduledTubeMPC.design(_noise_scaled(loud, c), np.eye(2), 0.1, OSC_X0)
+    d = ScheduledTubeMPC.design(noise_scaled(loud, c), np.eye(2), 0.1, OSC_X0)
     _certified(d)
 
 

@@ -164,9 +164,9 @@ def test_infeasible_system_names_condition_and_a_feasible_noise_scale():
     assert e.feasible_scale is not None and 0.2 < e.feasible_scale < 1.0 / 1.5
     assert "scaled by" in str(e) and "T1 fails at stage 2" in str(e)
     # the scale it names (on W and V both) does certify
-    from tubempc.tubes.search import _noise_scaled
+    from tubempc.tubes.noise_scale import noise_scaled
 
-    scaled = _noise_scaled(s, e.feasible_scale)
+    scaled = noise_scaled(s, e.feasible_scale)
     assert scaled.W.support(np.ones(1)) == pytest.approx(1.5 * e.feasible_scale)
     seq = design_tubes(scaled, np.eye(1), 0.1, 2, Polytope.box([-0.05], [0.05]), horizon=5)
     assert all(c.margin >= CERTIFICATE_MARGIN for c in seq.certify())

@@ -71,7 +71,7 @@ from tubempc.scheduled.estimation import inflated, stationary_tube, transient_tu
 from tubempc.sets import Polytope, inclusion_margin
 from tubempc.synthesis import kalman_observer_gain
 from tubempc.tolerances import CERTIFICATE_MARGIN, LMI_STRICTNESS
-from tubempc.tubes.search import _NOISE_MIN, _largest_noise_scale, _noise_scaled
+from tubempc.tubes.noise_scale import NOISE_MIN, largest_noise_scale, noise_scaled
 
 __all__ = ["search_scheduled", "gain_candidates", "invariant_ellipsoid_gains"]
 
@@ -479,7 +479,7 @@ def _no_design(tried: list[_Scored], system: Any, Q: np.ndarray, R: np.ndarray,
         f" by {abs(f.margin):.3g}" if f.margin is not None and np.isfinite(f.margin) else "")
     tail = ("" if not diagnose else
             f"; a design exists with W and V scaled by {scale:.3g}" if scale is not None else
-            f"; no design was found even with W and V scaled by {_NOISE_MIN:.3g}: the "
+            f"; no design was found even with W and V scaled by {NOISE_MIN:.3g}: the "
             "constraints, the initial error or the parameter box forbid it (try a smaller "
             "initial error, state_bounds, or a narrower parameter box)")
     return InfeasibleDesignError(
@@ -490,16 +490,16 @@ def _no_design(tried: list[_Scored], system: Any, Q: np.ndarray, R: np.ndarray,
 
 def _feasible_scale(system: Any, Q: np.ndarray, R: np.ndarray, X0: Polytope, X: Polytope,
                     options: dict, say: Callable[[str], None]) -> float | None:
-    """Largest c (bisection on log c over [_NOISE_MIN, 1]) for which the synthesis on the
+    """Largest c (bisection on log c over [NOISE_MIN, 1]) for which the synthesis on the
     system with W and V scaled by c certifies a candidate (the same candidates: the result is
     reproducible by designing at that scale)."""
     def ok(c: float) -> bool:
         say(f"scheduled synthesis diagnosis: trying W and V scaled by {c:.3g}")
         try:
-            search_scheduled(_noise_scaled(system, c), Q, R, X0, X, diagnose=False,
+            search_scheduled(noise_scaled(system, c), Q, R, X0, X, diagnose=False,
                              first_certified=True, **options)
             return True
         except (InfeasibleDesignError, NotConvergedError):
             return False
 
-    return _largest_noise_scale(ok)
+    return largest_noise_scale(ok)

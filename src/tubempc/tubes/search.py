@@ -73,6 +73,7 @@ from tubempc.tubes.design import (
 )
 from tubempc.tubes.domain import inner_domain_volume
 from tubempc.tubes.feasibility import start_margin
+from tubempc.tubes.noise_scale import NOISE_MIN, largest_noise_scale, noise_scaled
 from tubempc.tubes.sequence import TubeSequence, certify_sequence
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -101,9 +102,6 @@ _BETA_STEPS = (-0.1, 0.1)
 _TIE_WEIGHT = 1e-2
 #: offset that ranks every design whose starts are feasible above every one whose are not
 _LEX = 1e6
-#: bisection steps of the noise scale of the diagnosis, and its smallest scale.
-_NOISE_STEPS = 6
-_NOISE_MIN = 2.0 ** -10
 #: feedback gains the diagnosis tries at each noise scale (those that came closest).
 _DIAGNOSIS_GAINS = 2
 
@@ -354,14 +352,6 @@ def _profile(N: int, rho: float) -> np.ndarray:
     return np.linspace(1.0, rho, N) if N > 1 else np.ones(1)
 
 
-def _noise_scaled(system: LPVSystem, scale: float) -> LPVSystem:
-    """The system with W and V scaled by ``scale`` (for the diagnosis)."""
-    from tubempc.systems import LPVSystem
-
-    return LPVSystem(list(system.A), list(system.B), list(system.C), X=system.X, U=system.U,
-                     W=scale * system.W, V=scale * system.V, nominal=system.nominal_weights)
-
-
 def search_design(system: LPVSystem, Q: ArrayLike, R: ArrayLike, stages: int,
                   initial_error: Polytope, *, observer_gains: Gains | None = None,
                   feedback_gains: Gains | None = None, region_sizes: ArrayLike | None = None,
@@ -582,7 +572,7 @@ def _no_design(search: _Search, system: LPVSystem, Q: ArrayLike, R: ArrayLike, N
            "the scheduled design family)")
     tail = ("" if not diagnose else
             f"; a design exists with W and V scaled by {scale:.3g}" if scale is not None else
-            f"; no design was found even with W and V scaled by {_NOISE_MIN:.3g}: {why}")
+            f"; no design was found even with W and V scaled by {NOISE_MIN:.3g}: {why}")
     return InfeasibleDesignError(
         f"no certified design: {where} ({len(search.ev.cache)} builds tried; {f.message})"
         + tail, condition=f.condition, stage=f.stage, vertex=f.vertex, margin=f.margin,
@@ -592,7 +582,7 @@ def _no_design(search: _Search, system: LPVSystem, Q: ArrayLike, R: ArrayLike, N
 def _feasible_scale(search: _Search, system: LPVSystem, Q: ArrayLike, R: ArrayLike, N: int,
                     X0: Polytope,
                     options: dict) -> float | None:
-    """Largest factor c on W and V (bisection on log c over [_NOISE_MIN, 1]) for which the
+    """Largest factor c on W and V (bisection on log c over [NOISE_MIN, 1]) for which the
     screening finds a certified design (feasibility only: the screening of the
     _DIAGNOSIS_GAINS feedback gains that came closest, no refinement)."""
 
@@ -612,31 +602,14 @@ def _feasible_scale(search: _Search, system: LPVSystem, Q: ArrayLike, R: ArrayLi
         for K in gains:
             opts = dict(options) if K is None else dict(options, feedback_gains=K)
             try:
-                search_design(_noise_scaled(system, c), Q, R, N, X0, sweeps=0,
+                search_design(noise_scaled(system, c), Q, R, N, X0, sweeps=0,
                               diagnose=False, screen_only=True, **opts)
                 return True
             except (InfeasibleDesignError, NotConvergedError):
                 continue
         return False
 
-    return _largest_noise_scale(ok)
-
-
-def _largest_noise_scale(ok: Callable[[float], bool]) -> float | None:
-    """The largest noise scale c in [_NOISE_MIN, 1] for which ``ok(c)`` (a design exists with W
-    and V scaled by c), to within one bisection on log2 c of _NOISE_STEPS steps: the scale
-    returned passed ``ok``; None when even _NOISE_MIN fails. Shared by the diagnoses of the
-    tube search here and of the scheduled search (:mod:`tubempc.scheduled.search`)."""
-    if not ok(_NOISE_MIN):
-        return None
-    lo, hi = math.log2(_NOISE_MIN), 0.0
-    for _ in range(_NOISE_STEPS):
-        mid = 0.5 * (lo + hi)
-        if ok(2.0 ** mid):
-            lo = mid
-        else:
-            hi = mid
-    return float(2.0 ** lo)
+    return largest_noise_scale(ok)
 
 
 def design_baseline_tubes(system: LPVSystem, Q: ArrayLike, R: ArrayLike, initial_error: Polytope,
