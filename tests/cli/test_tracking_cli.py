@@ -281,6 +281,12 @@ def test_a_system_not_in_the_repo_designs_and_tracks(own, tmp_path, capsys):
     assert max(d.info["steady_state_mismatch"]) > 0
     top = float(np.max(d.theta_set.vertices @ d.steady.G.T))
     assert top < 4.0                              # the range's top is unreachable
+    # the laws read back from the file against the on-line QP of each stage at sampled (xhat, r)
+    for i, st in enumerate(d.stages, start=1):
+        rep = st.law.solution.verify(300, rng=i, lp_check=False)
+        assert rep.n_feasible > 30, f"stage {i}: too few feasible samples ({rep.n_feasible})"
+        assert rep.misses == 0 and rep.false_positives == 0, f"stage {i}: {rep}"
+        assert rep.max_error_z <= 1e-6, f"stage {i}: {rep.max_error_z:.3e}"
     capsys.readouterr()
     assert main(["info", str(own)]) == EXIT_OK
     assert "family tracking" in capsys.readouterr().out
