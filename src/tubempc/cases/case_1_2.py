@@ -221,27 +221,28 @@ def scheduled_certified_range(lo_ok: float = 1.2, lo_bad: float = 1.0, *, tol: f
 
 
 #: Boxes [lo, 6 - lo] at which :func:`zoh_limits` evaluates the maximal RCI set of the ZOH
-#: reading: the report's box, and the two ends of the bracket (found by bisection to 0.007 with
+#: reading: the report's box, and the two ends of the bracket (found by bisection to 0.0034 with
 #: `python -m tubempc.cases.case_1_2`) where the start leaves it.
-ZOH_RCI_PROBES = (1.0, 1.79, 1.7966)
+ZOH_RCI_PROBES = (1.0, 1.7782, 1.7816)
 
 
 def zoh_limits(probes: Sequence[float] = ZOH_RCI_PROBES) -> list[dict[str, Any]]:
     """What no controller can do in the exact-ZOH reading, by computation.
 
     For each lower end lo, the outer bound of the maximal robust control invariant set
-    (:func:`tubempc.tubes.bounds.maximal_rci_outer`: state feedback, lam measured, w in the
-    reading's W = noise + proven model-error bounds, so an upper bound on every output-
-    feedback design) of designs.case_1_2_scheduled_zoh_system(lo, 6 - lo): empty, or whether
-    the report's start lies in it. An empty bound, or a start outside it, proves that no
-    controller is certifiable on that box in this reading.
+    (:func:`tubempc.tubes.bounds.maximal_rci_outer`: state feedback, lam measured, B varying
+    as the corner models have it, w in the reading's W = noise + the proven interpolation
+    bound; so an upper bound on every output-feedback design of either family) of
+    designs.case_1_2_zoh_reading_system(lo, 6 - lo): empty, or whether the report's start lies
+    in it. An empty bound, or a start outside it, proves that no controller is certifiable on
+    that box in this reading.
     """
     from tubempc.tubes.bounds import maximal_rci_outer
 
     start = np.asarray(designs.CASE_1_2_SCHEDULED_ZOH["start"], dtype=float)
     out = []
     for lo in probes:
-        bound = maximal_rci_outer(designs.case_1_2_scheduled_zoh_system(lo, 6.0 - lo))
+        bound = maximal_rci_outer(designs.case_1_2_zoh_reading_system(lo, 6.0 - lo))
         empty = bool(bound.set.is_empty)
         out.append({"alpha": [lo, 6.0 - lo], "beta": [lo, 6.0 - lo],
                     "maximal_rci_empty": empty, "iterations": bound.iterations,
@@ -418,8 +419,8 @@ if __name__ == "__main__":  # the scheduled family's certified boxes, printed
     print("exact-ZOH reading, g11 = 0.25 (bisection):")
     print(scheduled_certified_range(1.975, 1.75, tol=0.01, design_model="zoh", verbose=True))
     print("maximal RCI set of the ZOH reading (bisection on its lower end):")
-    ok, bad = 1.921875, 1.5
-    while ok - bad > 0.01:
+    ok, bad = 1.8625, 1.0
+    while ok - bad > 0.005:
         mid = 0.5 * (ok + bad)
         (limit,) = zoh_limits((mid,))
         print(limit, flush=True)

@@ -450,9 +450,10 @@ __all__ += ["CASE_1_1_SCHEDULED", "case_1_1_scheduled_design"]
 #: 0.039 K with 201, at [1.975, 4.025]^2), and W with it.
 #: ``alpha_beta``: the widest box about (3, 3) with the start feasible lies between lower ends
 #: 1.8555 (start outside D_1 by 5.9e-4) and 1.8625 (inside by 5.8e-4), by bisection
-#: (`python -m tubempc.cases.case_1_2`). The maximal RCI set of this reading (state feedback,
-#: any controller) holds the start only from lower end 1.7966 on (not at 1.79) and is empty on
-#: [1, 5] (:func:`tubempc.cases.case_1_2.zoh_limits`).
+#: (`python -m tubempc.cases.case_1_2`). The maximal RCI set of the reading itself (corner
+#: models with B varying, W = noise + interpolation bound; state feedback, any controller)
+#: holds the start only from lower end 1.7816 on (not at 1.7782) and is empty on [1, 5]
+#: (:func:`tubempc.cases.case_1_2.zoh_limits`, case_1_2_zoh_reading_system).
 CASE_1_2_SCHEDULED_ZOH = {
     "Q": np.eye(2), "R": np.array([[0.01]]), "initial_error": (0.01, 0.01),
     "start": (-0.3, -1.0), "noise": 0.01, "horizon": 0, "transient": 8,
@@ -479,7 +480,22 @@ def _scheduled_zoh_system_cached(lower: float, upper: float) -> LPVSystem:
     return _scheduled_zoh_system(lower, upper, CASE_1_2_SCHEDULED_ZOH)
 
 
-def _scheduled_zoh_system(lower: float, upper: float, p: dict) -> LPVSystem:
+def case_1_2_zoh_reading_system(lower: float, upper: float) -> LPVSystem:
+    """The exact-ZOH reading itself over alpha, beta in [lower, upper]: the corner models
+    (Ad_j, Bd_j) with B varying, W = noise + the proven interpolation bound over X x U
+    (CASE_1_2_SCHEDULED_ZOH's X, noise and grid). Every controller of this reading, whatever
+    its family, must keep x in X for this system: its maximal RCI set bounds them all
+    (:func:`tubempc.cases.case_1_2.zoh_limits`). Cached per box (immutable)."""
+    return _zoh_reading_cached(float(lower), float(upper))
+
+
+@functools.lru_cache(maxsize=16)
+def _zoh_reading_cached(lower: float, upper: float) -> LPVSystem:
+    return _zoh_reading(lower, upper, CASE_1_2_SCHEDULED_ZOH)[0]
+
+
+def _zoh_reading(lower: float, upper: float, p: dict) -> tuple[LPVSystem, Polytope]:
+    """(the reading's system with B varying, the noise-plus-interpolation box W)."""
     from tubempc.plants import cstr_euler_error_bound, cstr_lpv_system
     from tubempc.plants import cstr_parameter_box as plant_box
 
@@ -489,14 +505,24 @@ def _scheduled_zoh_system(lower: float, upper: float, p: dict) -> LPVSystem:
     xl, xu = np.asarray(p["x_lb"], dtype=float), np.asarray(p["x_ub"], dtype=float)
     err = cstr_euler_error_bound(xl, xu, u_lb, u_ub, box=box, design="zoh",
                                  grid_points=p["error_grid_points"])
-    Bs = np.array([np.asarray(b, dtype=float) for b in s.B])  # (J, 2, 1)
-    Bbar = 0.5 * (Bs.max(axis=0) + Bs.min(axis=0))
-    u_max = float(np.max(np.abs(np.concatenate([u_lb, u_ub]))))
-    input_part = (np.abs(Bs - Bbar).max(axis=0) @ np.array([u_max])).ravel()
     e = float(p["noise"])
-    W = Polytope.box(err.lb - e - input_part, err.ub + e + input_part)  # boxes add
-    return LPVSystem(list(s.A), [Bbar] * len(s.A), list(s.C), X=Polytope.box(xl, xu), U=s.U,
-                     W=W, V=Polytope.box([-e, -e], [e, e]), nominal=s.nominal_weights)
+    W = Polytope.box(err.lb - e, err.ub + e)  # box + box: the bounds add
+    return LPVSystem(list(s.A), list(s.B), list(s.C), X=Polytope.box(xl, xu), U=s.U, W=W,
+                     V=Polytope.box([-e, -e], [e, e]), nominal=s.nominal_weights), W
+
+
+def _scheduled_zoh_system(lower: float, upper: float, p: dict) -> LPVSystem:
+    reading, W = _zoh_reading(lower, upper, p)
+    Bs = np.array([np.asarray(b, dtype=float) for b in reading.B])  # (J, 2, 1)
+    Bbar = 0.5 * (Bs.max(axis=0) + Bs.min(axis=0))
+    u_lb, u_ub = reading.U.bounding_box()
+    u_max = float(np.max(np.abs(np.concatenate([u_lb, u_ub]))))
+    # box of max_j |Bd_j - Bbar| u_max: contains conv_j((Bd_j - Bbar) U), exact per axis
+    input_part = (np.abs(Bs - Bbar).max(axis=0) @ np.array([u_max])).ravel()
+    lb, ub = W.bounding_box()
+    return LPVSystem(list(reading.A), [Bbar] * reading.n_vertices, list(reading.C),
+                     X=reading.X, U=reading.U, W=Polytope.box(lb - input_part, ub + input_part),
+                     V=reading.V, nominal=reading.nominal_weights)
 
 
 def case_1_2_scheduled_zoh_design(lower: float | None = None, upper: float | None = None,
@@ -517,4 +543,4 @@ def case_1_2_scheduled_zoh_design(lower: float | None = None, upper: float | Non
 
 
 __all__ += ["CASE_1_2_SCHEDULED_ZOH", "case_1_2_scheduled_zoh_system",
-            "case_1_2_scheduled_zoh_design"]
+            "case_1_2_scheduled_zoh_design", "case_1_2_zoh_reading_system"]
