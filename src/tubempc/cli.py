@@ -365,6 +365,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
     check_output_files(args.out, ("report.html",))
     design = load_any_design(args.design)
+    _refuse_tracking(getattr(design, "kind", None), "report")
     written = build_report(design, args.out, x0=args.x0, xhat0=args.xhat0, steps=args.steps,
                            scenario=args.scenario, seed=args.seed, fmt=args.format,
                            design_path=str(args.design))
@@ -380,9 +381,26 @@ def _cmd_codegen(args: argparse.Namespace) -> int:
     return codegen_cli.run(args)
 
 
+def _refuse_tracking(kind: object, command: str) -> None:
+    """``report`` and ``campaign`` have no reference signal (docs/cli.md, "Tracking designs"):
+    a tracking design is refused by name rather than run as a regulation design."""
+    if kind == "tracking-tube":
+        raise DimensionError(f"tubempc {command} does not take tracking designs yet (no "
+                             "reference signal); use `tubempc info` and `tubempc simulate "
+                             "--reference=...`")
+
+
 def _cmd_campaign(args: argparse.Namespace) -> int:
     from tubempc.sim.campaign import cli as campaign_cli
 
+    if getattr(args, "design", None) is not None:
+        import json
+
+        try:  # only the kind: the campaign reads (and re-certifies) the file itself
+            kind = json.loads(Path(args.design).read_text()).get("kind")
+        except (OSError, ValueError, AttributeError):
+            kind = None  # unreadable: the campaign's own load names the problem
+        _refuse_tracking(kind, "campaign")
     return campaign_cli.run(args)
 
 

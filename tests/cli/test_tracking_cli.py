@@ -212,6 +212,18 @@ def test_reference_options_are_refused_for_other_families(tmp_path, capsys):
         capsys.readouterr().err
 
 
+@pytest.mark.parametrize("command", [["report"], ["campaign", "--runs", "2", "--steps", "5"]])
+def test_report_and_campaign_refuse_tracking_designs_by_name(designed, tmp_path, capsys,
+                                                             command):
+    capsys.readouterr()
+    where = ["--design", str(designed)] if command[0] == "campaign" else [str(designed)]
+    code = main([command[0], *where, *command[1:], "--out", str(tmp_path / "o")])
+    assert code == EXIT_USAGE
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "does not take tracking designs yet" in err
+    assert not (tmp_path / "o").exists()
+
+
 BAD = [
     ("offset_weight = [[10]]", "offset_weight = [[-1]]", "tracking.offset_weight",
      "offset_weight"),
