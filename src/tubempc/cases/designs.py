@@ -441,7 +441,7 @@ __all__ += ["CASE_1_1_SCHEDULED", "case_1_1_scheduled_design"]
 #: bounds over X x U: the bilinear-interpolation error of the corner models against the plant
 #: (:func:`tubempc.plants.cstr_euler_error_bound`, design="zoh": grid plus a rigorous
 #: Lipschitz margin) and (sum_j lam_j Bd_j - Bbar) u, linear in lam and u, so its extremes sit
-#: at a corner j and an end of U: max_j |Bd_j - Bbar| u_max, exact. X is the report's X
+#: at vertex pairs: conv_j((Bd_j - Bbar) U), exact (`with_common_input`). X is the report's X
 #: bounded below (x1 >= -0.4, x2 >= -3) as in CASE_1_2_ZOH: the region the bound holds on, and
 #: the certificate keeps x in it (T1-X). Gains L_j = [[g a11_j, 0], [0, 0]] with g = 0.25
 #: (g = 0.1, 0.25 and 0.4 give the same start depth at [1.75, 4.25]; 0.4 empties the invariant
@@ -512,17 +512,10 @@ def _zoh_reading(lower: float, upper: float, p: dict) -> tuple[LPVSystem, Polyto
 
 
 def _scheduled_zoh_system(lower: float, upper: float, p: dict) -> LPVSystem:
-    reading, W = _zoh_reading(lower, upper, p)
-    Bs = np.array([np.asarray(b, dtype=float) for b in reading.B])  # (J, 2, 1)
-    Bbar = 0.5 * (Bs.max(axis=0) + Bs.min(axis=0))
-    u_lb, u_ub = reading.U.bounding_box()
-    u_max = float(np.max(np.abs(np.concatenate([u_lb, u_ub]))))
-    # box of max_j |Bd_j - Bbar| u_max: contains conv_j((Bd_j - Bbar) U), exact per axis
-    input_part = (np.abs(Bs - Bbar).max(axis=0) @ np.array([u_max])).ravel()
-    lb, ub = W.bounding_box()
-    return LPVSystem(list(reading.A), [Bbar] * reading.n_vertices, list(reading.C),
-                     X=reading.X, U=reading.U, W=Polytope.box(lb - input_part, ub + input_part),
-                     V=reading.V, nominal=reading.nominal_weights)
+    from tubempc.scheduled import with_common_input
+
+    # Bbar the entrywise mid-range of the Bd_j, W ⊕ conv_j((Bd_j - Bbar) U): exact
+    return with_common_input(_zoh_reading(lower, upper, p)[0])
 
 
 def case_1_2_scheduled_zoh_design(lower: float | None = None, upper: float | None = None,
