@@ -382,8 +382,8 @@ def _cmd_codegen(args: argparse.Namespace) -> int:
 
 
 def _refuse_tracking(kind: object, command: str) -> None:
-    """``report`` and ``campaign`` have no reference signal (docs/cli.md, "Tracking designs"):
-    a tracking design is refused by name rather than run as a regulation design."""
+    """``report`` has no reference signal (docs/cli.md, "Tracking designs"): a tracking
+    design is refused by name rather than run as a regulation design."""
     if kind == "tracking-tube":
         raise DimensionError(f"tubempc {command} does not take tracking designs yet (no "
                              "reference signal); use `tubempc info` and `tubempc simulate "
@@ -393,14 +393,7 @@ def _refuse_tracking(kind: object, command: str) -> None:
 def _cmd_campaign(args: argparse.Namespace) -> int:
     from tubempc.sim.campaign import cli as campaign_cli
 
-    if getattr(args, "design", None) is not None:
-        import json
-
-        try:  # only the kind: the campaign reads (and re-certifies) the file itself
-            kind = json.loads(Path(args.design).read_text()).get("kind")
-        except (OSError, ValueError, AttributeError):
-            kind = None  # unreadable: the campaign's own load names the problem
-        _refuse_tracking(kind, "campaign")
+    # tracking designs run with random reference steps (tubempc.sim.campaign.tracking)
     return campaign_cli.run(args)
 
 

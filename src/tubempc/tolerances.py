@@ -93,6 +93,13 @@ MPQP_VERTEX_TOL: float = 1e-8
 #: raw margins are recorded too, for tests that want a stricter threshold.
 SIM_FLAG_TOL: float = 1e-6
 
+#: Campaigns of tracking designs (tubempc.sim.campaign.tracking): the value decrease
+#: V*_{k+1} <= V*_k - l_k of docs/theory.md ("Tracking", proof of (c)) is checked at every step
+#: with an unchanged reference, as a relative excess over max(1, |V*_k|). The explicit laws are
+#: exact up to the region algebra's round-off (~1e-12 relative measured on case 1.1); a wrong
+#: law or terminal set shows as a real increase, orders of magnitude above this.
+CAMPAIGN_VALUE_DECREASE_TOL: float = 1e-7
+
 #: Rejection sampling in tubempc.sim.scenarios: a set whose bounding box is thinner than this in
 #: some coordinate (relative to its widest side) is lower-dimensional, so rejection from the box
 #: would never accept; such sets are sampled as random convex combinations of their vertices.
@@ -149,6 +156,12 @@ SEARCH_IMPROVEMENT_TOL: float = 1e-9
 #: (|x|_1 + 1): ~1e-13 in float64 (test tolerance 1e-12), ~1e-8 in float32 (tolerance 1e-5).
 CODEGEN_LAW_MERGE_TOL_FLOAT64: float = 1e-14
 CODEGEN_LAW_MERGE_TOL_FLOAT32: float = 1e-9
+
+#: Layout "lattice" (tubempc.codegen.lattice): a law l_j belongs to region i's term when
+#: l_j - l_i >= -this x max(1, |l| at the vertices) at every vertex of the region. Only adds
+#: laws (a superset keeps the max-min exact), so the lattice is within this of the law; it is
+#: above the vertices' rounding (~1e-12 relative) and far below the firmware's float32 error.
+CODEGEN_LATTICE_TOL: float = 1e-9
 
 #: Largest prediction horizon accepted (API, spec files, design files): the condensed QP of a
 #: longer horizon does not fit in memory for the systems this package targets (horizon 1e5 on

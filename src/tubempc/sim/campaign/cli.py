@@ -26,6 +26,11 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``campaign`` command to an ``argparse`` sub-parser collection."""
     from tubempc.sim.campaign.families import FAMILIES
     from tubempc.sim.campaign.registry import CASES, CONTROLLERS
+    from tubempc.sim.campaign.tracking import (
+        DEFAULT_REFERENCE_PERIOD,
+        DEFAULT_SETTLE,
+        DEFAULT_UNREACHABLE,
+    )
 
     c = subparsers.add_parser(
         "campaign", help="Monte Carlo campaign of a design: many runs, every Theorem 1 flag",
@@ -51,6 +56,19 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                         f"{','.join(FAMILIES)})")
     c.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
     c.add_argument("--no-plots", action="store_true", help="skip the figures")
+    t = c.add_argument_group(
+        "tracking designs", "each run draws a random piecewise-constant reference: levels "
+        "uniform in the design's reference range (a share among its unreachable references), "
+        "held for geometric times (docs/campaigns.md, 'Tracking designs')")
+    t.add_argument("--reference-period", type=float, default=None, metavar="P",
+                   help=f"mean number of steps a reference level is held (>= 1; default "
+                        f"{DEFAULT_REFERENCE_PERIOD:g})")
+    t.add_argument("--settle-steps", type=int, default=None, metavar="S",
+                   help=f"a segment held at least S steps is checked at its end for x in the "
+                        f"tube of the closest admissible steady state (default {DEFAULT_SETTLE})")
+    t.add_argument("--unreachable-fraction", type=float, default=None, metavar="F",
+                   help=f"share of levels drawn among the unreachable references of the range "
+                        f"(0..1; default {DEFAULT_UNREACHABLE:g})")
     return c
 
 
@@ -73,7 +91,10 @@ def run(args: argparse.Namespace) -> int:
 
     families = tuple(f for f in str(args.families).replace(" ", "").split(",") if f)
     config = CampaignConfig(runs=args.runs, steps=args.steps, chunk_size=args.chunk_size,
-                            families=families, seed=args.seed)
+                            families=families, seed=args.seed,
+                            reference_period=getattr(args, "reference_period", None),
+                            settle=getattr(args, "settle_steps", None),
+                            unreachable=getattr(args, "unreachable_fraction", None))
     if args.workers < 1 or args.workers > 1024:
         raise DimensionError(f"--workers must be in 1..1024, got {args.workers}")
     check_output_dir(args.out)
@@ -99,6 +120,7 @@ def run(args: argparse.Namespace) -> int:
     bar.done()
     keys = ("runs", "steps", "violations", "violations_by_condition", "margin_convention",
             "worst_margin", "steps_per_second")
+    keys += ("tracking",) if "tracking" in summary else ()
     print(dumps({k: summary[k] for k in keys}))
     print(f"summary written to {args.out / 'summary.json'}")
     return EXIT_OK if summary["violations"] == 0 else EXIT_VIOLATION

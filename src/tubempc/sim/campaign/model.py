@@ -131,7 +131,9 @@ def batch_model(design: Any) -> Any:
     """Read the arrays of ``design`` (a :class:`~tubempc.control.Design`).
 
     A scheduled design (kind ``"scheduled-tube"``) gets its own model,
-    :class:`~tubempc.sim.campaign.scheduled.ScheduledBatchModel` (per-vertex gains, no K).
+    :class:`~tubempc.sim.campaign.scheduled.ScheduledBatchModel` (per-vertex gains, no K), a
+    tracking design (``"tracking-tube"``)
+    :class:`~tubempc.sim.campaign.tracking.TrackingBatchModel` (laws in (xhat, r)).
 
     Raises
     ------
@@ -173,8 +175,14 @@ def _scheduled_model(design: Any) -> Any:
     return scheduled_batch_model(design)
 
 
+def _tracking_model(design: Any) -> Any:
+    from tubempc.sim.campaign.tracking import tracking_batch_model
+
+    return tracking_batch_model(design)
+
+
 #: design kind -> the batch model of that family (default: the tube family's BatchModel).
-_FAMILY_MODELS = {"scheduled-tube": _scheduled_model}
+_FAMILY_MODELS = {"scheduled-tube": _scheduled_model, "tracking-tube": _tracking_model}
 
 
 def is_explicit(law: Any) -> bool:

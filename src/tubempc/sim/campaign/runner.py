@@ -16,6 +16,7 @@ file as soon as its future completes.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import os
 import tempfile
@@ -32,6 +33,18 @@ from tubempc.sim.campaign import storage
 from tubempc.sim.campaign.families import FAMILIES, make_sampler, sample_initial
 from tubempc.sim.campaign.model import BatchModel, batch_model
 from tubempc.sim.campaign.scheduled import ScheduledBatchModel
+from tubempc.sim.campaign.tracking import (
+    DEFAULT_REFERENCE_PERIOD,
+    DEFAULT_SETTLE,
+    DEFAULT_UNREACHABLE,
+    TRACKING_CONDITIONS,
+    TrackingBatchModel,
+    check_reference_options,
+    sample_references,
+    sample_tracking_initial,
+    simulate_tracking_batch,
+    tracking_columns,
+)
 from tubempc.sim.campaign.vectorized import CONDITIONS, MARGIN_CONDITIONS, simulate_batch
 from tubempc.tolerances import SIM_FLAG_TOL
 
@@ -73,6 +86,11 @@ class CampaignConfig:
         Worst runs of each chunk stored step by step (for the plots).
     tol:
         Flag threshold on the margins (``SIM_FLAG_TOL``).
+    reference_period, settle, unreachable:
+        Tracking designs only (``None`` otherwise; :func:`run_campaign` fills in the defaults
+        of :mod:`tubempc.sim.campaign.tracking` for a tracking design): the mean hold of a
+        reference level (geometric), the hold after which a segment's end is checked for
+        settling, and the share of levels drawn among the unreachable references.
     """
 
     runs: int
@@ -83,6 +101,9 @@ class CampaignConfig:
     error: str = "uniform"
     keep_worst: int = 3
     tol: float = SIM_FLAG_TOL
+    reference_period: float | None = None
+    settle: int | None = None
+    unreachable: float | None = None
 
     def __post_init__(self) -> None:
         _int(self.runs, "runs", 1, MAX_RUNS)
@@ -103,6 +124,17 @@ class CampaignConfig:
         tol = float(self.tol)
         if not np.isfinite(tol) or tol < 0.0:
             raise DimensionError(f"tol must be finite and >= 0; got {self.tol!r}")
+        check_reference_options(self.reference_period, self.settle, self.unreachable)
+
+    @property
+    def tracking(self) -> tuple[float, int, float] | None:
+        """(reference_period, settle, unreachable), or None for a regulation campaign."""
+        if self.reference_period is None and self.settle is None and self.unreachable is None:
+            return None
+        return (float(DEFAULT_REFERENCE_PERIOD if self.reference_period is None
+                      else self.reference_period),
+                int(DEFAULT_SETTLE if self.settle is None else self.settle),
+                float(DEFAULT_UNREACHABLE if self.unreachable is None else self.unreachable))
 
     @property
     def n_chunks(self) -> int:
@@ -115,13 +147,18 @@ class CampaignConfig:
         return ChunkSpec(index=index, start=start,
                          runs=min(self.chunk_size, self.runs - start), steps=self.steps,
                          families=self.families, seed=self.seed, error=self.error,
-                         keep_worst=self.keep_worst, tol=float(self.tol))
+                         keep_worst=self.keep_worst, tol=float(self.tol),
+                         tracking=self.tracking)
 
     def identity(self) -> dict[str, Any]:
-        """The fields a resumed campaign must share with the one on disk (not ``runs``)."""
+        """The fields a resumed campaign must share with the one on disk (not ``runs``; the
+        tracking options only when set, so a regulation campaign's identity is unchanged)."""
         d = asdict(self)
         d.pop("runs")
         d["families"] = list(self.families)
+        for key in ("reference_period", "settle", "unreachable"):
+            if d[key] is None:
+                d.pop(key)
         return d
 
 
@@ -140,6 +177,7 @@ class ChunkSpec:
     error: str
     keep_worst: int
     tol: float
+    tracking: tuple[float, int, float] | None = None
 
     def family_of(self, run: np.ndarray) -> np.ndarray:
         """Position in :attr:`families` of each (global) run index."""
@@ -188,13 +226,32 @@ def _run_family(model: BatchModel, spec: ChunkSpec, position: int, run_ids: np.n
                                                        spawn_key=(spec.index, position)))
     error = "vertices" if family == "adversarial" else spec.error
     R = int(run_ids.size)
-    x0, xhat0 = sample_initial(model, R, rng, error=error)
+    tracking = isinstance(model, TrackingBatchModel)
+    if tracking:
+        x0, xhat0 = sample_tracking_initial(model, R, rng, error=error)
+    else:
+        x0, xhat0 = sample_initial(model, R, rng, error=error)
     sampler = make_sampler(family)
     true_plant = None
     if plant is not None:
         sampler, true_plant = plant.sampler(sampler), plant(model)
-    res = simulate_batch(model, x0, xhat0, spec.steps, sampler, rng=rng, plant=true_plant,
-                         record=spec.keep_worst > 0, tol=spec.tol)
+    outcome = None
+    if tracking:
+        period, settle, unreachable = spec.tracking or (DEFAULT_REFERENCE_PERIOD,
+                                                        DEFAULT_SETTLE, DEFAULT_UNREACHABLE)
+        # the reference signals have their own stream: a run's references do not depend on
+        # how many (lam, w, v) draws its family makes
+        ref_rng = np.random.default_rng(np.random.SeedSequence(
+            spec.seed, spawn_key=(spec.index, position, 1)))
+        refs = sample_references(model, R, spec.steps, ref_rng, period=period,
+                                 unreachable=unreachable)
+        res, outcome = simulate_tracking_batch(model, x0, xhat0, spec.steps, sampler, refs,
+                                               rng=rng, plant=true_plant,
+                                               record=spec.keep_worst > 0, tol=spec.tol,
+                                               settle=settle)
+    else:
+        res = simulate_batch(model, x0, xhat0, spec.steps, sampler, rng=rng,
+                             plant=true_plant, record=spec.keep_worst > 0, tol=spec.tol)
     cols: dict[str, np.ndarray] = {
         "run": run_ids, "chunk": np.full(R, spec.index, dtype=np.int64),
         "family": np.array([family] * R, dtype=object),
@@ -209,19 +266,29 @@ def _run_family(model: BatchModel, spec: ChunkSpec, position: int, run_ids: np.n
         cols[f"viol_{name}"] = res.violations[:, c]
     for c, name in enumerate(MARGIN_CONDITIONS):
         cols[f"margin_{name}"] = res.worst_margin[:, c]
+    n_viol = res.violations.sum(axis=1)
+    if outcome is not None:
+        cols.update(tracking_columns(outcome))
+        n_viol = n_viol + outcome.value_violations
+        fv, fo = res.first_violation, outcome.first_value_violation
+        cols["first_violation"] = np.where((fv < 0) | ((fo >= 0) & (fo < fv)), fo, fv)
     worst: dict[str, list[np.ndarray]] = {}
     pick = np.zeros(0, dtype=np.int64)
     if spec.keep_worst > 0:
-        tr = res.trajectories
-        pick = worst_order(res.violations.sum(axis=1), res.worst_margin[:, 2],
+        tr = dict(res.trajectories)
+        if outcome is not None:
+            tr["r"], tr["theta"] = outcome.references, outcome.thetas
+        pick = worst_order(n_viol, res.worst_margin[:, 2],
                            res.worst_margin[:, 0])[:spec.keep_worst]
         T = tr["x"].shape[0]
         for r in pick:
             rows = {"run": np.full(T, run_ids[r]), "k": np.arange(T),
                     "active": np.append(tr["active"][:, r], False) if T > 1
                     else np.zeros(T, dtype=bool)}
-            for key, width in (("x", model.nx), ("xhat", model.nx), ("xbar", model.nx),
-                               ("u", model.nu)):
+            keys = [("x", model.nx), ("xhat", model.nx), ("xbar", model.nx), ("u", model.nu)]
+            if outcome is not None:
+                keys += [("r", model.n_reference), ("theta", model.n_theta)]
+            for key, width in keys:
                 arr = tr[key][:, r]
                 if arr.shape[0] < T:                                  # per-step: pad the end
                     arr = np.vstack([arr, np.full((T - arr.shape[0], width), np.nan)])
@@ -269,7 +336,8 @@ def run_chunk(payload: Any, spec: ChunkSpec, plant: Any = None) -> dict[str, Any
         cand = np.concatenate(picked)
         index = {int(r): i for i, r in enumerate(runs["run"])}
         rows = np.array([index[int(r)] for r in cand], dtype=np.int64)
-        viol = sum(runs[f"viol_{c}"][rows] for c in CONDITIONS)
+        viol = sum(runs[f"viol_{c}"][rows] for c in CONDITIONS + TRACKING_CONDITIONS
+                   if f"viol_{c}" in runs)
         best = cand[worst_order(np.asarray(viol), runs["margin_estimation_error_in_tube"][rows],
                                 runs["margin_x_in_X"][rows])[:spec.keep_worst]]
         merged = {k: np.concatenate([w[k] for w in worst_parts if w]) for k in
@@ -346,9 +414,10 @@ def run_campaign(design: Any, out: str | Path, config: CampaignConfig, *,
     Parameters
     ----------
     design:
-        A :class:`~tubempc.control.Design` or a scheduled design (saved into
+        A :class:`~tubempc.control.Design`, a scheduled or a tracking design (saved into
         ``out/design/``; a scheduled one runs the vectorised loop of
-        :mod:`tubempc.sim.campaign.scheduled`).
+        :mod:`tubempc.sim.campaign.scheduled`, a tracking one that of
+        :mod:`tubempc.sim.campaign.tracking` with random reference steps).
     out:
         The campaign folder (new, empty, or one this campaign wrote: then it resumes).
     config:
@@ -374,14 +443,17 @@ def run_campaign(design: Any, out: str | Path, config: CampaignConfig, *,
     Raises
     ------
     DimensionError
-        If ``out`` holds something else, or a campaign with other settings or another design.
+        If ``out`` holds something else, or a campaign with other settings or another design;
+        reference options in ``config`` for a design that is not a tracking design.
     """
     from tubempc.sim.campaign.summary import write_summary
 
     if not isinstance(config, CampaignConfig):
         raise DimensionError(f"config must be a CampaignConfig; got {type(config).__name__}")
     _int(n_workers, "n_workers", 1, 1024)
-    batch_model(design)                       # validate before anything is written
+    model = batch_model(design)               # validate before anything is written
+    config = _with_reference_options(config, isinstance(model, TrackingBatchModel),
+                                     getattr(design, "kind", type(design).__name__))
     out = Path(out)
     payload = design_payload(design)
     sha = _design_sha(payload)
@@ -418,6 +490,25 @@ def run_campaign(design: Any, out: str | Path, config: CampaignConfig, *,
             if connection is not None:
                 _disconnect(*connection)
     return write_summary(out, config, plots=plots)
+
+
+def _with_reference_options(config: CampaignConfig, tracking: bool, kind: str
+                            ) -> CampaignConfig:
+    """A tracking design's config with every reference option set (defaults filled in, so
+    the manifest records what ran); the options on any other design are refused by name."""
+    if not tracking:
+        flags = {"reference_period": "--reference-period", "settle": "--settle-steps",
+                 "unreachable": "--unreachable-fraction"}
+        given = [f"{flag} ({name})" for name, flag in flags.items()
+                 if getattr(config, name) is not None]
+        if given:
+            raise DimensionError(f"{', '.join(given)}: reference options are for tracking "
+                                 f"designs; this design is of kind {kind!r}")
+        return config
+    period, settle, unreachable = config.tracking or (DEFAULT_REFERENCE_PERIOD,
+                                                      DEFAULT_SETTLE, DEFAULT_UNREACHABLE)
+    return dataclasses.replace(config, reference_period=period, settle=settle,
+                               unreachable=unreachable)
 
 
 #: Seconds to wait for a --scheduler to answer before giving up (a wrong address is bad input).

@@ -20,6 +20,7 @@ import numpy as np
 
 from tubempc._json import dumps
 from tubempc.sim.campaign import storage
+from tubempc.sim.campaign.tracking import TRACKING_CONDITIONS
 from tubempc.sim.campaign.vectorized import CONDITIONS, MARGIN_CONDITIONS
 from tubempc.sim.result import MARGIN_CONVENTION
 
@@ -40,6 +41,35 @@ def _finite_or_none(x: float) -> float | None:
     return float(x) if np.isfinite(x) else None
 
 
+def _conditions(cols: dict[str, np.ndarray]) -> tuple[str, ...]:
+    """Theorem 1's conditions, plus the tracking theorem's when the runs table has them."""
+    return CONDITIONS + tuple(c for c in TRACKING_CONDITIONS if f"viol_{c}" in cols)
+
+
+def _tracking(cols: dict[str, np.ndarray], sel: Any = None) -> dict[str, Any] | None:
+    """The reference-step measurements of a tracking campaign (None for any other): levels
+    drawn, unreachable ones, segments checked for settling and how many had not settled, the
+    worst settling depth (<= 0: x in Mx theta_s + Sb_N + St_N) and theta error, the worst
+    relative value-decrease excess. Not conditions: docs/theory.md proves settling only in the
+    limit (module tubempc.sim.campaign.tracking)."""
+    if "settle_checked" not in cols:
+        return None
+    sel = np.ones(cols["run"].size, dtype=bool) if sel is None else sel
+
+    def worst(key: str) -> float | None:
+        a = np.asarray(cols[key][sel], dtype=float)
+        a = a[np.isfinite(a)]
+        return float(a.max()) if a.size else None
+
+    return {"reference_segments": int(cols["reference_segments"][sel].sum()),
+            "unreachable_segments": int(cols["unreachable_segments"][sel].sum()),
+            "settle_checked": int(cols["settle_checked"][sel].sum()),
+            "unsettled_segments": int(cols["unsettled_segments"][sel].sum()),
+            "worst_settle_depth": worst("worst_settle_depth"),
+            "worst_theta_error": worst("worst_theta_error"),
+            "worst_value_excess": worst("worst_value_excess")}
+
+
 def _by_family(cols: dict[str, np.ndarray], families: Any) -> dict[str, Any]:
     """Per family (in the configured order; a configured family without runs yet shows 0)."""
     names = list(families or [])
@@ -49,7 +79,8 @@ def _by_family(cols: dict[str, np.ndarray], families: Any) -> dict[str, Any]:
     for fam in names:
         sel = cols["family"] == fam if cols else np.zeros(0, dtype=bool)
         n = int(np.count_nonzero(sel))
-        by_cond = {c: int(cols[f"viol_{c}"][sel].sum()) if n else 0 for c in CONDITIONS}
+        by_cond = {c: int(cols[f"viol_{c}"][sel].sum()) if n else 0
+                   for c in _conditions(cols)}
         margins = {c: _finite_or_none(cols[f"margin_{c}"][sel].min()) if n else None
                    for c in MARGIN_CONDITIONS}
         finite = [v for v in margins.values() if v is not None]
@@ -60,6 +91,8 @@ def _by_family(cols: dict[str, np.ndarray], families: Any) -> dict[str, Any]:
                      "worst_margin": min(finite) if finite else None,
                      "worst_margin_by_condition": margins,
                      "true_cost_mean": _stats(cols["true_cost"][sel])["mean"] if n else None}
+        if n and "settle_checked" in cols:
+            fams[fam]["tracking"] = _tracking(cols, sel)
     return fams
 
 
@@ -70,7 +103,7 @@ def summarise(out: str | Path, steps: int | None = None) -> dict[str, Any]:
     cols = storage.read_runs(out)
     runs = int(cols["run"].size) if cols else 0
     steps = steps if steps is not None else meta.get("config", {}).get("steps")
-    by_cond = {c: int(cols[f"viol_{c}"].sum()) if cols else 0 for c in CONDITIONS}
+    by_cond = {c: int(cols[f"viol_{c}"].sum()) if cols else 0 for c in _conditions(cols)}
     worst_by = {c: _finite_or_none(cols[f"margin_{c}"].min()) if runs else None
                 for c in MARGIN_CONDITIONS}
     finite = [v for v in worst_by.values() if v is not None]
@@ -98,6 +131,9 @@ def summarise(out: str | Path, steps: int | None = None) -> dict[str, Any]:
         "design": meta.get("design", {}), "config": meta.get("config", {}),
     }
     summary["by_family"] = _by_family(cols, meta.get("config", {}).get("families"))
+    tracking = _tracking(cols) if cols else None
+    if tracking is not None:
+        summary["tracking"] = tracking
     return summary
 
 
@@ -110,7 +146,7 @@ def _markdown(s: dict[str, Any]) -> str:
              f"throughput {f(s['steps_per_second'])} steps/s", "",
              f"Margins: {s['margin_convention']}.", "",
              "| condition | violated steps | worst margin |", "|---|---|---|"]
-    for c in CONDITIONS:
+    for c in s["violations_by_condition"]:
         lines.append(f"| {c} | {s['violations_by_condition'][c]} | "
                      f"{f(s['worst_margin_by_condition'].get(c))} |")
     lines += ["", "## By scenario family", "",
@@ -123,6 +159,22 @@ def _markdown(s: dict[str, Any]) -> str:
                      + " | ".join(f(d["worst_margin_by_condition"][c])
                                   for c in MARGIN_CONDITIONS)
                      + f" | {f(d['true_cost_mean'])} |")
+    if "tracking" in s:
+        t = s["tracking"]
+        lines += ["", "## Reference steps (tracking design)", "",
+                  "Measured, not conditions: the theory proves that x reaches the tube "
+                  "Mx theta_s + Sb_N + St_N of the closest admissible steady state only in the "
+                  "limit; a segment is checked at its end when it was held long enough.", "",
+                  "| family | levels | unreachable | segments checked | not settled | "
+                  "worst depth (<= 0: inside) | worst theta error | worst value excess |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for fam, d in list(s["by_family"].items()) + [("all", {"tracking": t})]:
+            tt = d.get("tracking")
+            if tt:
+                lines.append(f"| {fam} | {tt['reference_segments']} | "
+                             f"{tt['unreachable_segments']} | {tt['settle_checked']} | "
+                             f"{tt['unsettled_segments']} | {f(tt['worst_settle_depth'])} | "
+                             f"{f(tt['worst_theta_error'])} | {f(tt['worst_value_excess'])} |")
     lines += ["", "| cost | mean | std | min | p50 | p95 | max |", "|---|---|---|---|---|---|---|"]
     for key in ("nominal_cost", "true_cost"):
         st = s[key]
@@ -170,7 +222,7 @@ def plot_worst(out: Path, path: Path, count: int = 5) -> Path | None:
         return None
     from tubempc.sim.campaign.runner import worst_order
 
-    order = worst_order(sum(cols[f"viol_{c}"] for c in CONDITIONS),
+    order = worst_order(sum(cols[f"viol_{c}"] for c in _conditions(cols)),
                         cols["margin_estimation_error_in_tube"], cols["margin_x_in_X"])
     fig, (ax, axu) = plt.subplots(1, 2, figsize=(11, 4))
     shown = 0
