@@ -323,6 +323,10 @@ def simulate_batch(design: Any, x0: Any, xhat0: Any, steps: int, sampler: Any, *
     """
     model = design if isinstance(design, (BatchModel, ScheduledBatchModel)) \
         else batch_model(design)
+    if getattr(model, "kind", None) == "tracking-tube":
+        raise DimensionError("a tracking design's laws take (xhat, r): run it with "
+                             "tubempc.sim.campaign.tracking.simulate_tracking_batch and a "
+                             "reference signal")
     if isinstance(model, ScheduledBatchModel):
         # the scheduled family chooses u after lam is measured: its own loop
         return simulate_scheduled_batch(model, x0, xhat0, steps, sampler, rng=rng,
