@@ -144,8 +144,10 @@ def test_bed_plant_rejects_bad_inlet_bound(case):
 def test_reproduce_writes_figures_table_and_design(tmp_path):
     written = case_3.reproduce(tmp_path)
     for i in range(10, 14):
-        png = tmp_path / f"fig-4-{i}.png"
-        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+        for which in ("measured", "estimated"):
+            png = tmp_path / f"fig-4-{i}-{which}.png"
+            assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+            assert written[f"fig-4-{i}-{which}"] == png
     assert (tmp_path / "design.json").exists() and written["design"] == tmp_path / "design.json"
     with open(tmp_path / "table-case-3.csv") as fh:
         reader = csv.DictReader(fh)
@@ -164,11 +166,18 @@ def test_reproduce_writes_figures_table_and_design(tmp_path):
         assert float(r["min_constraint_margin"]) > 0.0, r
     # without the oracle (theta estimated): zero violations, error within its own bound
     est = [r for r in rows if r["parameter_information"] == "estimated"]
-    assert {r["case"] for r in est} == {"3.1", "3.2"} and len(est) == 6
+    assert {r["case"] for r in est} == {"3.1", "3.2", "3.3", "3.4"} and len(est) == 10
     for r in est:
+        if "not certified" in r["scenario"]:
+            continue
         assert int(r["violations"]) == 0, r
-        own = summary["setpoint_error_bound_estimated_K"][r["case"]]
+        # 3.3 and 3.4 run the 3.2 design (its transient from 67 C is certified)
+        own = summary["setpoint_error_bound_estimated_K"][
+            r["case"] if r["case"] in ("3.1", "3.2") else "3.2"]
         assert own < 2.0 and float(r["max_abs_setpoint_error_K"]) <= own, r
+    # the +-2 % noise has no estimated design: run anyway, reported outside its certificate
+    loud = [r for r in est if r["case"] == "3.3" and "2 %" in r["scenario"]]
+    assert loud and "not certified" in loud[0]["scenario"] and int(loud[0]["violations"]) > 0
     assert all(r["parameter_information"] == "measured" for r in rows if r not in est)
     # the +-2 % noise run is outside the certified V and is reported, violations and all
     noisy = [r for r in rows if "2 %" in r["scenario"] and r["case"] == "3.3"]

@@ -390,7 +390,9 @@ def _series(case: Case3, result: Any) -> np.ndarray:
 
 def reproduce(out_dir: str | Path, progress: Callable[..., None] | None = None
               ) -> dict[str, Path]:
-    """Write Figs. 4.10-4.13, table-case-3.csv/.md, design.json and summary.json."""
+    """Write Figs. 4.10-4.13 of both designs (``fig-4-1x-measured.png``: feedforward on the
+    measured theta; ``fig-4-1x-estimated.png``: theta estimated from T only,
+    :mod:`tubempc.cases.case_3_estimated`), table-case-3.csv/.md, design.json, summary.json."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     case = build(progress)
@@ -411,8 +413,11 @@ def reproduce(out_dir: str | Path, progress: Callable[..., None] | None = None
                                   res, cert))
             series.append((label + ("" if cert else " (outside certified V/W)"),
                            _series(case, res)))
-        written[fig] = time_series_figure(
-            t_min, series, out / f"{fig}.png", title=f"{title} (case study {name})",
+        # the feedforward design told theta ("measured"); case_3_estimated draws the
+        # design that sees T only, as fig-4-1x-estimated.png
+        written[f"{fig}-measured"] = time_series_figure(
+            t_min, series, out / f"{fig}-measured.png",
+            title=f"{title} (case study {name}, feedforward on the measured theta)",
             time_label="time (min)",
             panels=bed_panels(m, bound))
     # The worst case over the whole certified uncertainty (one run for all four cases):
@@ -422,6 +427,11 @@ def reproduce(out_dir: str | Path, progress: Callable[..., None] | None = None
     rows.append(summarise(case, "3.1-3.4", ADVERSARIAL_LABEL, res, True))
     estimated = estimated_designs()
     rows += estimated_rows(estimated)
+    from tubempc.cases.case_3_estimated import estimated_figures
+
+    figures, figure_rows = estimated_figures(out, estimated, SEED + 1)
+    written.update(figures)
+    rows += figure_rows
     _write_table(out, rows, bound)
     written["table-case-3.csv"] = out / "table-case-3.csv"
     written["table-case-3.md"] = out / "table-case-3.md"

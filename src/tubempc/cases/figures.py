@@ -388,7 +388,8 @@ def time_series_figure(t: NDArray[np.float64], runs: Sequence[tuple[str, NDArray
     panel's legend right of it.
 
     ``runs``: (label, values (T, n_panels)). Each panel mapping has ``ylabel`` and optionally
-    ``setpoint`` (dashed line), ``band`` ((lo, hi): a guaranteed band, shaded green),
+    ``setpoint`` (dashed line), ``band`` ((lo, hi): a guaranteed band, shaded green; lo and
+    hi may be arrays over t, a band that changes with time),
     ``limits`` ((lo, hi): the infeasible region beyond them shaded magenta, as in the
     report's figures), ``hlines`` ((value, text) pairs: dotted red lines, e.g. the certified
     region) and ``label`` (the panel's letter and name).
@@ -403,7 +404,13 @@ def time_series_figure(t: NDArray[np.float64], runs: Sequence[tuple[str, NDArray
         lo = min(float(np.nanmin(np.asarray(v)[:, p])) for _, v in runs)
         hi = max(float(np.nanmax(np.asarray(v)[:, p])) for _, v in runs)
         hlines: Sequence[tuple[float, str]] = panel.get("hlines", ())
-        if "band" in panel:
+        if "band" in panel and np.ndim(panel["band"][0]) > 0:
+            # a band that changes with time (a certified transient's funnel), one value per t
+            b0, b1 = (np.asarray(b, dtype=float) for b in panel["band"])
+            ax.fill_between(t[:len(b0)], b0, b1, color="green", alpha=0.12, linewidth=0,
+                            step="post", label=panel.get("band_label", "guaranteed band"))
+            lo, hi = min(lo, float(b0.min())), max(hi, float(b1.max()))
+        elif "band" in panel:
             b0, b1 = panel["band"]
             ax.axhspan(b0, b1, color="green", alpha=0.12, linewidth=0,
                        label=panel.get("band_label", "guaranteed band"))

@@ -37,7 +37,8 @@ class OffsetFreeRun:
     """A closed loop of the stationary offset-free law on the nonlinear twin.
 
     ``x`` (k+1, 2) deviation states, ``u`` (k,) applied inlet deviations, ``w``, ``v`` (k,) the
-    inlet disturbance and noise, ``d`` (k+1,) the true disturbance, ``held`` (k+1,) whether
+    inlet disturbance and noise, ``d`` (k+1,) the true disturbance, ``dhat`` (k+1,) its
+    estimate, ``held`` (k+1,) whether
     zt in St_N, xi in Sb_N and |T| <= the set-point bound held at each sample.
     """
 
@@ -47,6 +48,8 @@ class OffsetFreeRun:
     v: np.ndarray
     d: np.ndarray
     held: np.ndarray
+    #: (k+1,) the observer's estimate of d at each sample (K of inlet air).
+    dhat: np.ndarray | None = None
 
     @property
     def violations(self) -> int:
@@ -57,7 +60,8 @@ class OffsetFreeRun:
 def simulate_offset_free(model: BedDesignModel, st: StationaryOffsetFree, factors: Any,
                          steps: int, rng: np.random.Generator, *, noise_K: float = 0.1,
                          inlet_K: float = 0.2, start_fraction: float = 0.5,
-                         transient: Any = None, initial_error: Any = None) -> OffsetFreeRun:
+                         transient: Any = None, initial_error: Any = None,
+                         start: Any = None, inputs: Any = None) -> OffsetFreeRun:
     """Run the offset-free loop (observer, target, u = u_t + K xi) on the nonlinear twin.
 
     ``factors``: (steps, 2) rows (k_p, dH) per sample, or one (2,) row for constant ones.
@@ -67,6 +71,12 @@ def simulate_offset_free(model: BedDesignModel, st: StationaryOffsetFree, factor
     the loop starts instead at its estimate ``xhat0``, ``dhat0`` with the true state
     ``xhat0 + initial_error``, and ``held`` checks its sets Z_k, Xi_k and T bounds until the
     hand-over, the stationary ones after.
+
+    ``start``: an explicit ``(x0 (2,), zhat0 (3,))`` (true deviation state and augmented
+    estimate) in place of the random or transient start, e.g. the report's start for a design
+    whose transient is not certified (``held`` then checks the stationary sets from sample 0,
+    which such a start need not satisfy); ``inputs``: explicit ``(w (steps,), v (steps,))``
+    in place of the random vertices, e.g. to replay a vectorised campaign's run.
     """
     from tubempc.plants.fluidized_bed import FluidizedBedPlant
 
@@ -85,12 +95,25 @@ def simulate_offset_free(model: BedDesignModel, st: StationaryOffsetFree, factor
         xi = start_fraction * st.Sb.vertices[rng.integers(len(st.Sb.vertices))]
         x[0] = xi + st.a * (d[0] - zt[2]) + zt[:2]
         zhat = np.r_[x[0] - zt[:2], d[0] - zt[2]]
-    else:
+    elif start is None:
         zhat = np.r_[transient.xhat0, transient.dhat0]
         x[0] = zhat[:2] + np.asarray(initial_error, dtype=float).reshape(2)
+    if start is not None:
+        x0, z0 = (np.asarray(a, dtype=float).reshape(-1) for a in start)
+        if x0.shape != (2,) or z0.shape != (3,):
+            raise DimensionError(f"start must be (x0 (2,), zhat0 (3,)); got {x0.shape}, "
+                                 f"{z0.shape}")
+        x[0], zhat = x0, z0.copy()
     u, w, v = np.empty(steps), np.empty(steps), np.empty(steps)
+    if inputs is not None:
+        w_in, v_in = (np.asarray(a, dtype=float).reshape(-1) for a in inputs)
+        if w_in.shape != (int(steps),) or v_in.shape != (int(steps),):
+            raise DimensionError(f"inputs must be (w, v), each ({steps},); got {w_in.shape}, "
+                                 f"{v_in.shape}")
     held = np.ones(steps + 1, dtype=bool)
+    dhat = np.empty(steps + 1)
     for k in range(steps + 1):
+        dhat[k] = zhat[2]
         tr = transient is not None and k < transient.steps
         Zk, Xk = (transient.Z[k], transient.Xi[k]) if tr else (st.St, st.Sb)
         Tk = transient.T_bounds[k] if tr else st.setpoint_bound
@@ -98,16 +121,19 @@ def simulate_offset_free(model: BedDesignModel, st: StationaryOffsetFree, factor
                    and bool(zhat[:2] - st.a * zhat[2] in Xk) and abs(x[k, 1]) <= Tk)
         if k == steps:
             break
-        v[k] = noise_K * rng.choice([-1.0, 1.0])
-        w[k] = inlet_K * rng.choice([-1.0, 1.0])
+        if inputs is None:
+            v[k] = noise_K * rng.choice([-1.0, 1.0])
+            w[k] = inlet_K * rng.choice([-1.0, 1.0])
+        else:
+            v[k], w[k] = v_in[k], w_in[k]
         nu = x[k, 1] + v[k] - zhat[1]
         u[k] = st.b * zhat[2] + float((st.K @ (zhat[:2] - st.a * zhat[2]))[0])
         plant = FluidizedBedPlant(k_p_factor=f[k, 0], dH_factor=f[k, 1])
         x[k + 1] = plant.step(model.x_s + x[k], model.u_s + u[k], w[k], model.dt_s) - model.x_s
         zhat = Aa @ zhat + np.r_[Bb[:, 0], 0.0] * u[k] + st.L[:, 0] * nu
-    for arr in (x, u, w, v, d, held):
+    for arr in (x, u, w, v, d, held, dhat):
         arr.setflags(write=False)
-    return OffsetFreeRun(x=x, u=u, w=w, v=v, d=d, held=held)
+    return OffsetFreeRun(x=x, u=u, w=w, v=v, d=d, held=held, dhat=dhat)
 
 
 @dataclass(frozen=True)

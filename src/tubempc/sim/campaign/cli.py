@@ -25,7 +25,7 @@ __all__ = ["add_parser", "run"]
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``campaign`` command to an ``argparse`` sub-parser collection."""
     from tubempc.sim.campaign.families import FAMILIES
-    from tubempc.sim.campaign.registry import CASES, CONTROLLERS
+    from tubempc.sim.campaign.registry import CASES, CONTROLLERS, SEPARATE_CAMPAIGNS
     from tubempc.sim.campaign.tracking import (
         DEFAULT_REFERENCE_PERIOD,
         DEFAULT_SETTLE,
@@ -37,7 +37,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         description="Simulate many closed-loop runs of a design (vectorised, on Dask) and "
                     "count the violations of every condition of Theorem 1. Results stream to "
                     "Parquet files in --out; running the same command again resumes.")
-    c.add_argument("case", nargs="?", help=f"a case study ({', '.join(sorted(CASES))}); "
+    names = sorted(CASES) + sorted(SEPARATE_CAMPAIGNS)
+    c.add_argument("case", nargs="?", help=f"a case study ({', '.join(names)}); "
                                            "or use --design")
     c.add_argument("--design", type=Path, help="a saved design.json to campaign instead")
     c.add_argument("--controller", default="proposed", choices=CONTROLLERS,
@@ -87,7 +88,13 @@ def _design(args: argparse.Namespace) -> tuple[Any, dict[str, Any], Any]:
 
 def run(args: argparse.Namespace) -> int:
     """Run the ``campaign`` command; returns the exit code."""
+    from tubempc.sim.campaign.registry import SEPARATE_CAMPAIGNS
     from tubempc.sim.campaign.runner import CampaignConfig, run_campaign
+
+    if args.case in SEPARATE_CAMPAIGNS:
+        import importlib
+
+        return int(importlib.import_module(SEPARATE_CAMPAIGNS[args.case]).run_cli(args))
 
     families = tuple(f for f in str(args.families).replace(" ", "").split(",") if f)
     config = CampaignConfig(runs=args.runs, steps=args.steps, chunk_size=args.chunk_size,

@@ -14,7 +14,7 @@ from typing import Any
 
 from tubempc.errors import DimensionError
 
-__all__ = ["CASES", "CONTROLLERS", "PLANTS", "case_design", "case_plant"]
+__all__ = ["CASES", "CONTROLLERS", "PLANTS", "SEPARATE_CAMPAIGNS", "case_design", "case_plant"]
 
 CONTROLLERS: tuple[str, ...] = ("proposed", "mayne2006")
 
@@ -64,6 +64,13 @@ def _plant_3() -> Any:
 #: case name -> function(controller) -> Design.
 CASES: dict[str, Callable[[str], Any]] = {"case-1.1": _case_1_1, "case-1.2": _case_1_2,
                                           "case-3": _case_3}
+
+#: Cases whose controller is not a Design and that run a campaign of their own, in-process
+#: and vectorised (case name -> module with ``run_cli(args)``): the bed's offset-free
+#: `estimated` designs (tubempc.sim.campaign.bed_estimated).
+SEPARATE_CAMPAIGNS: dict[str, str] = {
+    "case-3.1-estimated": "tubempc.sim.campaign.bed_estimated",
+    "case-3.2-estimated": "tubempc.sim.campaign.bed_estimated"}
 
 #: case name -> function() -> picklable plant factory (tubempc.sim.campaign.case_plants):
 #: the case's true plant, for the cases whose truth is not the design's LPV model. A factory
