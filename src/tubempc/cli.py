@@ -42,6 +42,7 @@ CASES: dict[str, str] = {
     "case-1.1": "tubempc.cases.case_1_1",
     "case-1.2": "tubempc.cases.case_1_2",
     "case-3": "tubempc.cases.case_3",
+    "case-3-transition": "tubempc.cases.case_3_transition",
 }
 
 
@@ -365,7 +366,6 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
     check_output_files(args.out, ("report.html",))
     design = load_any_design(args.design)
-    _refuse_tracking(getattr(design, "kind", None), "report")
     written = build_report(design, args.out, x0=args.x0, xhat0=args.xhat0, steps=args.steps,
                            scenario=args.scenario, seed=args.seed, fmt=args.format,
                            design_path=str(args.design))
@@ -379,15 +379,6 @@ def _cmd_codegen(args: argparse.Namespace) -> int:
 
     check_output_dir(args.out)
     return codegen_cli.run(args)
-
-
-def _refuse_tracking(kind: object, command: str) -> None:
-    """``report`` has no reference signal (docs/cli.md, "Tracking designs"): a tracking
-    design is refused by name rather than run as a regulation design."""
-    if kind == "tracking-tube":
-        raise DimensionError(f"tubempc {command} does not take tracking designs yet (no "
-                             "reference signal); use `tubempc info` and `tubempc simulate "
-                             "--reference=...`")
 
 
 def _cmd_campaign(args: argparse.Namespace) -> int:

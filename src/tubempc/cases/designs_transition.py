@@ -6,8 +6,10 @@ the box to |[M] - M_s| <= 3 mol/m3, |T - 70 C| <= 10 K and the tube controller's
 u in [-14, 10.5] K (inlet deviation on top of the 70-C feedforward u_ff(theta) of
 :mod:`tubempc.plants.bed_feedforward`), and proves the feedforward residual over that larger
 box (interval arithmetic, :mod:`tubempc.plants.bed_enclosure`): in T it is
-[-0.078, +0.549] K (case 3's box: [-0.062, +0.254]), biased upwards by the Arrhenius curvature
-at both ends of the T range. W = that proven box + the inlet disturbance through every B_j.
+[-0.075, +0.539] K, in [M] [-0.274, +0.154] mol/m3 (case 3's box: T [-0.062, +0.254] K),
+biased upwards by the Arrhenius curvature at both ends of the T range. W = that proven box +
+the inlet disturbance through every B_j (+ CERTIFICATE_MARGIN, so the budget check
+"W-residual" has a positive margin).
 
 Everything else is the tracking family (:class:`tubempc.tracking.TrackingTubeMPC`, Limon et
 al. 2008, 2010; docs/theory.md "Tracking") on one stationary tube stage (Mayne et al. 2006's
@@ -43,7 +45,7 @@ import numpy as np
 from tubempc.errors import DimensionError, InfeasibleDesignError
 from tubempc.sets import Polytope
 from tubempc.systems import LPVSystem
-from tubempc.tolerances import SUBSET_TOL
+from tubempc.tolerances import CERTIFICATE_MARGIN, SUBSET_TOL
 
 __all__ = ["TRANSITION", "GRADES_C", "transition_model", "transition_system",
            "transition_residual", "residual_margin", "require_residual", "transition_tubes",
@@ -114,7 +116,9 @@ def transition_system(model: Any = None, *, W: Polytope | None = None,
     if W is None:
         res = transition_residual(m, **overrides)
         w_in = np.max(np.abs(m.B[:, :, 0]), axis=0) * float(p["inlet_K"])
-        W = Polytope.box(res.lb - w_in, res.ub + w_in)
+        # CERTIFICATE_MARGIN more on every side: the budget check then has a strictly positive
+        # margin (docs/theory.md, numerical soundness) instead of the 0 of an exact copy.
+        W = Polytope.box(res.lb - w_in - CERTIFICATE_MARGIN, res.ub + w_in + CERTIFICATE_MARGIN)
     noise = float(p["noise_K"])
     return LPVSystem(list(m.A), list(m.B), list(m.C), X=Polytope.box(-xb, xb),
                      U=Polytope.box([lo], [hi]), W=W, V=Polytope.box([-noise], [noise]),
