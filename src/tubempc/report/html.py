@@ -279,8 +279,42 @@ def _scheduled_parts(design: Any, domain: list[Any]) -> _Parts:
                                "D_i outlined; the applied input on the right.")
 
 
+def _tracking_parts(design: Any, domain: list[Any]) -> _Parts:
+    """The tracking family (docs/theory.md, "Tracking"): laws in (xhat, r), drawn at r0."""
+    from tubempc.report import figures
+    from tubempc.report import tracking as tr
+
+    r0 = tr.reference_point(design)
+    figs: dict[str, tuple[str, Any]] = {}
+    if design.system.nx == 2:
+        figs["sets"] = ("Constraint set X, the stage state regions, the terminal set, the "
+                        "stage-1 domain (the same for every reference: r enters only the cost) "
+                        "and the admissible steady states Mx Theta_s with the terminal set for "
+                        "tracking Delta around the extreme ones.",
+                        tr.steady_states_figure(design, domain))
+        figs["tubes"] = ("Estimation-error tubes St_i and control-error tubes Sb_i of every "
+                         "stage; X0_err lies in St_1.", figures.tubes_figure(design))
+        sols = [tr.sliced_solution(st.law.solution, design.system.nx, r0)
+                for st in design.stages]
+        figs["partition"] = (f"The explicit law of every stage in (xhat, r), sliced at r = "
+                             f"{np.round(r0, 4).tolist()}: the critical regions the slice "
+                             f"meets (titles; the laws have "
+                             f"{[st.law.n_regions for st in design.stages]} regions in "
+                             "(xhat, r)), one colour a region.",
+                             figures.partition_figure(design, sols))
+    return _Parts(summary=repr(design), stages_title="gains, tubes, regions in (xhat, r)",
+                  stages_html=_stages_section(design), figures=figs,
+                  stage_figures=("tubes", "sets"), law_html=tr.tracking_parts_html(design),
+                  law_figures=("partition",),
+                  domain_text="Stage-1 domain (estimates from which the controller starts; "
+                              "the same for every reference)",
+                  loop_caption="the tracked outputs against the reference (dashed) and the "
+                               "artificial steady state G theta the law aims at; the steps "
+                               "of each reference level in the table above.")
+
+
 #: design kind -> its page parts (default: the tube family's).
-_FAMILY_PARTS = {"scheduled-tube": _scheduled_parts}
+_FAMILY_PARTS = {"scheduled-tube": _scheduled_parts, "tracking-tube": _tracking_parts}
 
 
 def build_report(design: Any, out: str | Path, *, x0: Any = None, xhat0: Any = None,
@@ -291,14 +325,17 @@ def build_report(design: Any, out: str | Path, *, x0: Any = None, xhat0: Any = N
     Parameters
     ----------
     design:
-        A :class:`~tubempc.control.Design` or a scheduled design (its page shows the sets
-        D_i, the per-stage law partitions over P_i and its certificate).
+        A :class:`~tubempc.control.Design`, a scheduled design (its page shows the sets
+        D_i, the per-stage law partitions over P_i and its certificate) or a tracking design
+        (:mod:`tubempc.report.tracking`: laws sliced at the range's centre, the TR-*
+        margins, a closed loop with reference jumps, each level held ``steps`` samples).
     out:
         The output folder (created).
     x0, xhat0:
         Start of the closed loop (default: :func:`default_start` for xhat0, x0 = xhat0).
     steps, scenario, seed:
-        The closed loop: number of steps, scenario (``constant``, ``random``, ``vertex``,
+        The closed loop: number of steps (a tracking design: steps per reference level),
+        scenario (``constant``, ``random``, ``vertex``,
         ``adversarial``) and seed.
     fmt:
         Format of the figure files, one of :data:`FORMATS` (the page always embeds SVG).
@@ -325,26 +362,45 @@ def build_report(design: Any, out: str | Path, *, x0: Any = None, xhat0: Any = N
     out = Path(out)
     sysm = design.system
     two_d = sysm.nx == 2
-    domain, area = design.domain_of_attraction(1)
+    tracking = getattr(design, "kind", None) == "tracking-tube"
+    if tracking:
+        from tubempc.report import tracking as tr
+
+        domain, area = tr.tracking_domain(design)
+    else:
+        domain, area = design.domain_of_attraction(1)
     if xhat0 is None:
         xhat0 = default_start(design, domain)
     xhat0 = as_vector(xhat0, "--xhat0", sysm.nx)
     x0 = xhat0.copy() if x0 is None else as_vector(x0, "--x0", sysm.nx)
     if not sysm.X.contains(x0):
         raise DimensionError(f"--x0 {x0.tolist()} is outside the state constraint set X")
-    controller = design.controller(xhat0)
-    result = simulate(LPVPlant(sysm), controller, x0, xhat0, steps,
+    controller = loop = design.controller(xhat0)
+    run_steps, levels_html = steps, ""
+    if tracking:
+        from tubempc.tracking import ReferenceLoop
+
+        levels, period = tr.reference_signal(design, steps)
+        run_steps = period * len(levels)
+        controller = loop = ReferenceLoop(controller, np.repeat(levels, period, axis=0))
+    result = simulate(LPVPlant(sysm), controller, x0, xhat0, run_steps,
                       scenarios.scenario_for(scenario, design, controller),
                       rng=np.random.default_rng(seed))
     run = run_summary(result, design.Q, design.R)
     run.update(family_notes(design, result, xhat0))
+    if tracking:
+        from tubempc.sim.outputs import tracking_notes
+
+        levels_html = tr.levels_table(design, tracking_notes(design, result, loop, levels,
+                                                             period))
 
     parts = _FAMILY_PARTS.get(str(getattr(design, "kind", "")), _tube_parts)(design, domain)
     figs: dict[str, tuple[str, Any]] = dict(parts.figures)
     figs["loop"] = (f"Closed loop from x0 = {np.round(x0, 4).tolist()}, xhat0 = "
                     f"{np.round(xhat0, 4).tolist()}, {scenario} scenario (seed {seed}): "
                     f"{parts.loop_caption}",
-                    run_figure(result, title=f"{scenario} scenario, seed {seed}"))
+                    run_figure(result, title=f"{scenario} scenario, seed {seed}",
+                               loop=loop if tracking else None))
     out.mkdir(parents=True, exist_ok=True)
     written: dict[str, Path] = {}
     inline: dict[str, str] = {}
@@ -400,6 +456,7 @@ def build_report(design: Any, out: str | Path, *, x0: Any = None, xhat0: Any = N
 <p>{run["steps"]} of {run["steps_requested"]} steps run; status {_esc(status)}; {verdict}.
 True cost {run["true_cost"]:.4g}; nominal cost
 {"undefined" if run["nominal_cost"] is None else format(run["nominal_cost"], ".4g")}.</p>
+{levels_html}
 {figure("loop")}
 """
     page = (f"<!DOCTYPE html>\n<html lang=en><head><meta charset=utf-8><title>{_esc(title)}"

@@ -278,6 +278,7 @@ def _run_family(model: BatchModel, spec: ChunkSpec, position: int, run_ids: np.n
         tr = dict(res.trajectories)
         if outcome is not None:
             tr["r"], tr["theta"] = outcome.references, outcome.thetas
+            tr["yr"], tr["gtheta"] = tr["x"] @ model.E.T, outcome.thetas @ model.G.T
         pick = worst_order(n_viol, res.worst_margin[:, 2],
                            res.worst_margin[:, 0])[:spec.keep_worst]
         T = tr["x"].shape[0]
@@ -287,7 +288,8 @@ def _run_family(model: BatchModel, spec: ChunkSpec, position: int, run_ids: np.n
                     else np.zeros(T, dtype=bool)}
             keys = [("x", model.nx), ("xhat", model.nx), ("xbar", model.nx), ("u", model.nu)]
             if outcome is not None:
-                keys += [("r", model.n_reference), ("theta", model.n_theta)]
+                keys += [("r", model.n_reference), ("theta", model.n_theta),
+                         ("yr", model.n_reference), ("gtheta", model.n_reference)]
             for key, width in keys:
                 arr = tr[key][:, r]
                 if arr.shape[0] < T:                                  # per-step: pad the end

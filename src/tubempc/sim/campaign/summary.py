@@ -211,7 +211,9 @@ def plot_histograms(out: Path, path: Path) -> Path | None:
 
 
 def plot_worst(out: Path, path: Path, count: int = 5) -> Path | None:
-    """The ``count`` worst stored runs: x and xhat in the (x1, x2) plane, and u over time."""
+    """The ``count`` worst stored runs: x and xhat in the (x1, x2) plane, and u over time;
+    for a tracking campaign also the first tracked output E x with its reference r (dashed)
+    and the steady state G theta the law aims at (dotted)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -224,7 +226,9 @@ def plot_worst(out: Path, path: Path, count: int = 5) -> Path | None:
 
     order = worst_order(sum(cols[f"viol_{c}"] for c in _conditions(cols)),
                         cols["margin_estimation_error_in_tube"], cols["margin_x_in_X"])
-    fig, (ax, axu) = plt.subplots(1, 2, figsize=(11, 4))
+    tracking = "settle_checked" in cols
+    fig, axes = plt.subplots(1, 3 if tracking else 2, figsize=(16 if tracking else 11, 4))
+    ax, axu = axes[0], axes[1]
     shown = 0
     tables: dict[int, dict[str, np.ndarray]] = {}
     for r in order:
@@ -246,18 +250,33 @@ def plot_worst(out: Path, path: Path, count: int = 5) -> Path | None:
         ax.plot(t["xhat_0"][sel], t.get("xhat_1", t["xhat_0"] * 0)[sel], ":",
                 color=line.get_color(), lw=1)
         axu.step(t["k"][sel], t["u_0"][sel], where="post", color=line.get_color(), lw=1)
+        if tracking and "yr_0" in t:
+            _plot_reference(axes[2], t, sel, line.get_color())
         shown += 1
     ax.set_xlabel("x1")
     ax.set_ylabel("x2")
     ax.set_title("worst runs: x (solid), xhat (dotted)", fontsize=9)
     axu.set_xlabel("k")
     axu.set_ylabel("u1")
+    if tracking:
+        axes[2].set_xlabel("k")
+        axes[2].set_ylabel("tracked output E x (solid), r (dashed), G theta (dotted)",
+                            fontsize=8)
+        axes[2].set_title("worst runs: reference steps", fontsize=9)
     if shown:
         ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
+
+
+def _plot_reference(ax: Any, t: dict[str, np.ndarray], sel: np.ndarray, color: Any) -> None:
+    """E x, r and G theta of one stored tracking run (the first tracked output)."""
+    k = t["k"][sel]
+    ax.plot(k, t["yr_0"][sel], "-", color=color, lw=1)
+    ax.step(k, t["r_0"][sel], where="post", ls="--", color=color, lw=0.8)
+    ax.step(k, t["gtheta_0"][sel], where="post", ls=":", color=color, lw=1.2)
 
 
 def write_summary(out: str | Path, config: Any = None, *, plots: bool = True) -> dict[str, Any]:

@@ -139,12 +139,14 @@ def _stage_law(solution: Any) -> TrackingStageLaw:
 class TrackingBatchModel(BatchModel):
     """A :class:`~tubempc.sim.campaign.model.BatchModel` (so every scenario family, the
     adversary included, reads it unchanged) plus what the tracking loop needs: the stage laws
-    in (xhat, r) with their values, the steady-state map, the offset weight T, the reference
+    in (xhat, r) with their values, the steady-state map (Mx, Mu, the tracked outputs E and
+    G = E Mx), the offset weight T, the reference
     range, theta_s(r) as an explicit law and the stage-N tube Sb_N ⊕ St_N."""
 
     laws: tuple[TrackingStageLaw, ...]
     Mx: np.ndarray
     Mu: np.ndarray
+    E: np.ndarray
     G: np.ndarray
     T: np.ndarray
     reference_range: HRep
@@ -215,7 +217,8 @@ def tracking_batch_model(design: Any) -> TrackingBatchModel:
     return TrackingBatchModel(
         A=A, B=B, C=C, Abar=_ro(sysm.A_nominal), Bbar=_ro(sysm.B_nominal),
         stages=tuple(stages), laws=tuple(laws), Mx=_ro(design.steady.Mx),
-        Mu=_ro(design.steady.Mu), G=_ro(design.steady.G), T=_ro(design.offset_weight),
+        Mu=_ro(design.steady.Mu), E=_ro(design.steady.tracked), G=_ro(design.steady.G),
+        T=_ro(design.offset_weight),
         reference_range=hrep(rng_set, "reference_range", nr),
         reference_vertices=_ro(vertices_of(rng_set, "reference_range", nr)),
         closest=closest_admissible_law(design),
