@@ -33,7 +33,7 @@ from tubempc.plants import DEFAULT_FLUIDIZED_BED, BedDesignModel
 
 __all__ = ["ESTIMATED_FIGURES", "estimated_start", "estimated_run", "estimated_series",
            "estimated_panels", "estimated_summary", "estimated_figures",
-           "inlet_2pct_estimated_design"]
+           "inlet_2pct_estimated_design", "variant_design"]
 
 KELVIN = 273.15
 
@@ -147,6 +147,20 @@ def inlet_2pct_estimated_design(model: BedDesignModel) -> Any:
     return st
 
 
+def variant_design(model: BedDesignModel, st: Any, tc: Any, inlet_K: float, noise_K: float
+                   ) -> tuple[Any, Any, str, bool]:
+    """``(stationary stage, transient or None, label note, certified)`` a scenario of the
+    estimated figures runs with: the design's own within its noise and inlet bounds; beyond
+    the noise, the same design, not certified (no estimated design exists there); beyond the
+    inlet bound, the +-2 % inlet's own stationary stage, its transient not certified."""
+    if noise_K > designs.CASE_3["noise_K"]:
+        return st, tc, " (not certified: no estimated design at this noise)", False
+    if inlet_K > designs.CASE_3["inlet_K"]:
+        return (inlet_2pct_estimated_design(model), None,
+                "; transient from 67 C not certified", False)
+    return st, tc, "", True
+
+
 def estimated_figures(out: Path, estimated: dict[str, tuple[BedDesignModel, Any, Any]],
                       seed: int) -> tuple[dict[str, Path], list[Any]]:
     """Write the four estimated figures; return them and the rows of Figs. 4.12/4.13's runs
@@ -161,12 +175,7 @@ def estimated_figures(out: Path, estimated: dict[str, tuple[BedDesignModel, Any,
         m, st, tc = estimated[key]
         series = []
         for label, factors, inlet, noise in variants:
-            run_st, run_tc, note, cert = st, tc, "", True
-            if noise > designs.CASE_3["noise_K"]:
-                note, cert = " (not certified: no estimated design at this noise)", False
-            elif inlet > designs.CASE_3["inlet_K"]:
-                run_st, run_tc = inlet_2pct_estimated_design(m), None
-                note, cert = "; transient from 67 C not certified", False
+            run_st, run_tc, note, cert = variant_design(m, st, tc, inlet, noise)
             res = estimated_run(m, run_st, run_tc, factors, inlet, noise, rng)
             if name in ("3.3", "3.4"):
                 bound = estimated_bound(run_st, run_tc)

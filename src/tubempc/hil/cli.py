@@ -60,6 +60,11 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                    help="samples per reference level (default: steps / number of levels)")
     p.add_argument("--seed", type=int, default=0,
                    help="with --design: seed of the weights, noise and initial error")
+    p.add_argument("--parameter-information", choices=("measured", "estimated"),
+                   default="measured",
+                   help="with --case: measured (the feedforward design told k_p, dH; default) "
+                        "or estimated (the offset-free design that sees T only; cortex-m4; "
+                        "tubempc.hil.estimated)")
     p.add_argument("--json", action="store_true", help="print summary.json")
     p.set_defaults(hil_run=run)
     return p
@@ -70,6 +75,16 @@ def run(args: argparse.Namespace) -> int:
     trajectory left the float32 tolerance of the all-Python loop."""
     if getattr(args, "design", None) is not None:
         return _run_design(args)
+    if getattr(args, "parameter_information", "measured") == "estimated":
+        from tubempc.hil.estimated import run_hil_estimated
+
+        s = run_hil_estimated(args.case, args.target, args.out, steps=args.steps,
+                              stall_timeout=args.stall_timeout)
+        return _report(args, s, f"{s['case']} (estimated) on {s['target']}: {s['samples']} "
+                       f"samples, max deviation from the Python loop {s['max_deviation_x']:.2e}"
+                       f" (x) / {s['max_deviation_u']:.2e} (u), {s['constraint_violations']} "
+                       f"violations in the certified scenarios; written to {args.out}",
+                       "constraint_violations")
     from tubempc.hil.runner import run_hil
 
     res = run_hil(args.case, args.target, args.out, steps=args.steps,
