@@ -33,7 +33,8 @@ so ``e = x_T - That`` and ``xi = That`` obey, exactly,
 The thermocouple noise enters through ``l`` only: a small l makes the worst case of 1.4 K
 cheap, where in the offset-free design the same noise drives the equilibrium-shift estimate.
 [M] is not estimated: the region's [M] interval is certified invariant under the twin's map
-(interval arithmetic) whenever T and u stay in theirs.
+(interval arithmetic) whenever T and u stay in theirs.  The loops on the twin and the rows of
+the case-3 table: :mod:`tubempc.plants.bed_instrumentation_loop`.
 """
 
 from __future__ import annotations
@@ -53,8 +54,8 @@ from tubempc.sets import Polytope, inclusion_margin
 from tubempc.tolerances import BED_TWIN_ROUNDING_ALLOWANCE, CERTIFICATE_MARGIN
 
 __all__ = ["NoiseThreshold", "noise_threshold", "HeatReleaseDesign", "heat_release_design",
-           "HeatReleaseTransient", "heat_release_transient", "HeatReleaseRun",
-           "simulate_heat_release", "heat_release_constants"]
+           "HeatReleaseTransient", "heat_release_transient", "heat_release_constants",
+           "THRESHOLD_REGIONS", "THRESHOLD_POLES"]
 
 
 # ------------------------------------------------ present instrumentation: the noise threshold
@@ -404,77 +405,3 @@ def heat_release_transient(model: BedDesignModel, design: HeatReleaseDesign, sta
                   d.kappa * xi[1] + d.gain_T * (e[1] + d.noise_K) + bump))
     raise InfeasibleDesignError(f"heat-release transient: no hand-over within {max_steps} "
                                 f"steps", condition="handover", stage=max_steps)
-
-
-@dataclass(frozen=True)
-class HeatReleaseRun:
-    """A closed loop of the heat-release variant on the nonlinear twin.
-
-    ``x`` (k+1, 2) deviation states, ``u`` (k,) inlet deviations, ``w``, ``v_T``, ``v_Q`` (k,)
-    the inlet disturbance and the two sensors' noise, ``held`` (k+1,) whether e, xi, |T| and
-    x_M were inside their certified sets and u inside the certified input range.
-    """
-
-    x: np.ndarray
-    u: np.ndarray
-    w: np.ndarray
-    v_T: np.ndarray
-    v_Q: np.ndarray
-    held: np.ndarray
-
-    @property
-    def violations(self) -> int:
-        """Samples at which a claim of the certificate failed."""
-        return int(np.count_nonzero(~self.held))
-
-
-def simulate_heat_release(model: BedDesignModel, design: HeatReleaseDesign, factors: Any,
-                          steps: int, rng: np.random.Generator, *,
-                          transient: HeatReleaseTransient | None = None, start: Any = None,
-                          vertex_noise: bool = True) -> HeatReleaseRun:
-    """Run the heat-release variant (estimator and law of the module notes) on the twin.
-
-    ``factors``: (2,) constant or (steps + 1, 2) per-sample (k_p, dH) factors (any sequence in
-    the box).  ``start``: the true deviation state (default: [M] at x_s, T at the transient's
-    start, or 70 C); That_0 = y_T,0.  Noise and inlet at their vertices (``vertex_noise``) or
-    uniform.  Every certified set is checked at every sample.
-    """
-    f = np.asarray(factors, dtype=float)
-    n = int(steps)
-    f = np.broadcast_to(f, (n + 1, 2)) if f.ndim == 1 else f
-    if f.shape != (n + 1, 2):
-        raise DimensionError(f"factors must be (2,) or (steps + 1, 2) = ({n + 1}, 2); got "
-                             f"{np.shape(factors)}")
-    d = design
-    x = np.empty((n + 1, 2))
-    if start is None:
-        start = (0.0, transient.start_T if transient is not None else 0.0)
-    x[0] = np.asarray(start, dtype=float).reshape(2)
-
-    def draw(bound: float) -> float:
-        return float(bound * (rng.choice([-1.0, 1.0]) if vertex_noise else rng.uniform(-1, 1)))
-
-    u, w, vT, vQ = (np.empty(n) for _ in range(4))
-    held = np.ones(n + 1, dtype=bool)
-    That = float(x[0, 1] + draw(d.noise_K))
-    for k in range(n + 1):
-        tr = transient is not None and k < transient.steps
-        Ek, Xk = (transient.E[k], transient.Xi[k]) if tr else (d.e_set, d.xi_set)
-        Tk = transient.T_bounds[k] if tr else d.setpoint_bound
-        e = x[k, 1] - That
-        held[k] = (Ek[0] <= e <= Ek[1] and Xk[0] <= That <= Xk[1] and abs(x[k, 1]) <= Tk
-                   and d.M_range[0] <= x[k, 0] <= d.M_range[1])
-        if k == n:
-            break
-        plant = FluidizedBedPlant(k_p_factor=f[k, 0], dH_factor=f[k, 1])
-        vT[k], vQ[k], w[k] = draw(d.noise_K), draw(d.power_noise_W), draw(d.inlet_K)
-        yT = x[k, 1] + vT[k]
-        yQ = float(plant.heat_release(model.x_s[1] + x[k, 1], model.x_s[0] + x[k, 0])) + vQ[k]
-        u[k] = d.u_of(That, yQ)
-        if not tr:
-            held[k] &= d.u_range[0] - 1e-9 <= u[k] <= d.u_range[1] + 1e-9
-        x[k + 1] = plant.step(model.x_s + x[k], model.u_s + u[k], w[k], model.dt_s) - model.x_s
-        That = d.a * That + d.b * u[k] + d.c * (yQ - d.Q_s) + d.gain_T * (yT - That)
-    for arr in (x, u, w, vT, vQ, held):
-        arr.setflags(write=False)
-    return HeatReleaseRun(x=x, u=u, w=w, v_T=vT, v_Q=vQ, held=held)

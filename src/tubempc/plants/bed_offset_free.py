@@ -398,8 +398,8 @@ class StationaryOffsetFree:
 def stationary_offset_free(model: BedDesignModel, *, poles: Any = (0.7, 0.75, 0.8),
                            K: Any = None, x_region: Any = (1.0, 1.5), u_region: float = 12.0,
                            noise_K: float = 0.1, inlet_K: float = 0.2,
-                           drift_K: float = 0.01, handover_slack: float = 0.0
-                           ) -> StationaryOffsetFree:
+                           drift_K: float = 0.01, handover_slack: float = 0.0,
+                           monomer_noise: float | None = None) -> StationaryOffsetFree:
     """Certify the stationary stage of the offset-free tube controller without the oracle.
 
     Plant, exactly: ``x+ = Abar x + Bbar (u + w) + E d(theta) + g(x, u + w, theta)`` with g
@@ -410,6 +410,11 @@ def stationary_offset_free(model: BedDesignModel, *, poles: Any = (0.7, 0.75, 0.
     exactly, and ``x = xi + a d + [I, -a] zt``.  Returns every margin; ``ok`` when all hold.
     ``handover_slack``: St_N and Sb_N are the RPI sets scaled by 1 + this (still RPI), room for
     :func:`transient_offset_free` to hand over into.
+    ``monomer_noise``: a second, independent measurement y_M = x_M + v_M, |v_M| <= this
+    (mol/m3; a gas analyser, :mod:`tubempc.plants.bed_instrumentation`): then Ca has the rows
+    e_T and e_M, L is (3, 2) (poles placed on the pair) and V the box of both noises.  The
+    transient and the twin loop of :mod:`tubempc.plants.bed_offset_free_loop` are for the
+    bed temperature alone.
     """
     Ab, Bb = model.A.mean(axis=0), model.B.mean(axis=0)
     if K is None:
@@ -420,6 +425,11 @@ def stationary_offset_free(model: BedDesignModel, *, poles: Any = (0.7, 0.75, 0.
     E, d_of = equilibrium_defect(model)
     Aa = np.block([[Ab, E[:, None]], [np.zeros((1, 2)), np.ones((1, 1))]])
     Ca = np.array([[0.0, 1.0, 0.0]])
+    v_half = [noise_K]
+    if monomer_noise is not None:
+        if not (np.isfinite(monomer_noise) and monomer_noise > 0):
+            raise DimensionError(f"monomer_noise must be positive; got {monomer_noise!r}")
+        Ca, v_half = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0]]), [noise_K, monomer_noise]
     L = place_poles(Aa.T, Ca.T, np.asarray(poles, dtype=float)).gain_matrix.T
     M = Aa - L @ Ca
     # target: (I - Abar) x_t - Bbar u_t = E dhat, T_t = 0
@@ -437,7 +447,7 @@ def stationary_offset_free(model: BedDesignModel, *, poles: Any = (0.7, 0.75, 0.
     g_lb, g_ub = defect_model_error_bound(model, E, d_of, x_lb, x_ub, u_region)
     w_in = np.abs(Bb[:, 0]) * inlet_K
     Wa = Polytope.box(np.r_[g_lb - w_in, -drift_K], np.r_[g_ub + w_in, drift_K])
-    V = Polytope.box([-noise_K], [noise_K])
+    V = Polytope.box(-np.asarray(v_half), np.asarray(v_half))
     S = np.linalg.solve(np.kron(M, M) - np.eye(9), -np.eye(3).ravel()).reshape(3, 3)
     D3 = merge_directions(template_directions(3), lyapunov_directions(np.linalg.inv(S), 40))
     common = [(np.eye(3), Wa), (-L, V)]
