@@ -212,16 +212,18 @@ def test_reference_options_are_refused_for_other_families(tmp_path, capsys):
         capsys.readouterr().err
 
 
-@pytest.mark.parametrize("command", [["report"], ["campaign", "--runs", "2", "--steps", "5"]])
-def test_report_and_campaign_refuse_tracking_designs_by_name(designed, tmp_path, capsys,
-                                                             command):
+@pytest.mark.parametrize("command", [["report", "--steps", "10", "--format", "png"],
+                                     ["campaign", "--runs", "6", "--steps", "5", "--threads",
+                                      "--workers", "1", "--no-plots"]])
+def test_report_and_campaign_take_tracking_designs(designed, tmp_path, capsys, command):
+    # issue 17: campaigns with random reference steps (tests/campaign/test_tracking_campaign.py)
+    # and the report with reference jumps (tests/report/test_tracking_report.py)
     capsys.readouterr()
     where = ["--design", str(designed)] if command[0] == "campaign" else [str(designed)]
     code = main([command[0], *where, *command[1:], "--out", str(tmp_path / "o")])
-    assert code == EXIT_USAGE
-    err = capsys.readouterr().err.strip()
-    assert "\n" not in err and "does not take tracking designs yet" in err
-    assert not (tmp_path / "o").exists()
+    assert code == EXIT_OK, capsys.readouterr().err
+    written = "summary.json" if command[0] == "campaign" else "report.html"
+    assert (tmp_path / "o" / written).exists()
 
 
 BAD = [
