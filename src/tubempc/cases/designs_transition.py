@@ -116,9 +116,11 @@ def transition_system(model: Any = None, *, W: Polytope | None = None,
     if W is None:
         res = transition_residual(m, **overrides)
         w_in = np.max(np.abs(m.B[:, :, 0]), axis=0) * float(p["inlet_K"])
-        # CERTIFICATE_MARGIN more on every side: the budget check then has a strictly positive
-        # margin (docs/theory.md, numerical soundness) instead of the 0 of an exact copy.
-        W = Polytope.box(res.lb - w_in - CERTIFICATE_MARGIN, res.ub + w_in + CERTIFICATE_MARGIN)
+        # 2 CERTIFICATE_MARGIN more on every side: the budget check then has a margin of at
+        # least CERTIFICATE_MARGIN after the LP read-back of W's box (docs/theory.md, numerical
+        # soundness) instead of the 0 of an exact copy.
+        pad = 2.0 * CERTIFICATE_MARGIN
+        W = Polytope.box(res.lb - w_in - pad, res.ub + w_in + pad)
     noise = float(p["noise_K"])
     return LPVSystem(list(m.A), list(m.B), list(m.C), X=Polytope.box(-xb, xb),
                      U=Polytope.box([lo], [hi]), W=W, V=Polytope.box([-noise], [noise]),
