@@ -29,9 +29,10 @@ Why these numbers (found by grids on this machine, docs/cases.md "Case 3: grade 
   own dynamics), and the steady states move [M] by -0.139 mol/m3 per K; at |[M]| <= 2.5 the
   nominal region stops at [M] >= -0.55 and theta at +4 K.
 * K = -dlqr(Abar, Bbar, diag(0.01, 4), 0.05): a faster T loop than case 3's (Q_T = 1, R = 0.1)
-  shrinks Sb in T from about 4 K to 2 K, at the price of a larger K Sb (covered by U).
-* Delta = 0.15 Xf (``terminal_fraction``): 0.5 admits theta in [-2.5, 3.8] K only, because Xf
-  fills the nominal region along [M].
+  shrinks Sb in T from about 4 K to 2 K, at the price of a larger K Sb (covered by U); with
+  case 3's weights Theta_s = [-6.5, 4.3] K.
+* Delta = 0.15 Xf (``terminal_fraction``): 0.5 admits theta in [-4.7, 3.9] K only, 0.25
+  [-6.8, 5.8] K, because Xf fills the nominal region along [M].
 * Horizon 4: 456 regions in (xhat, r) (horizon 5: 597, 3: 331), small enough for the
   ATmega328P's 32 KB of flash (docs/cases.md has the measured size).
 """
