@@ -3,9 +3,10 @@
 Two designs: case 1.1 tracking (reference on x1 over [-30, 3], 5 stages, ~1450 regions in
 (xhat, r)), saved and read back through :func:`tubempc.load_design` as the command line does,
 and a design that is not in the repository: a damped oscillator with an uncertain coupling
-entry and ONE measured output (the tracked output is y), 3 stages. Case 1.1 does not fit the
-ATmega328P (measured and stated by a strict xfail); the simavr run uses a third, smaller
-design not in the repository (:func:`small_tracking`). The host build is called through
+entry and ONE measured output (the tracked output is y), 3 stages. Case 1.1 fits the
+ATmega328P only in layout "lattice" (its size, simavr run and Python replay are tested; layout
+"domain" needs ~69.6 KB); the other simavr runs use a third, smaller design not in the
+repository (:func:`small_tracking`). The host build is called through
 ctypes; the embedded runs skip, naming `make toolchains`, where a toolchain is missing.
 
 Comparison rule: one step from the same state (the C state is set to the Python controller's
@@ -363,22 +364,36 @@ def _avr_object_sizes(outdir):
 
 
 @pytest.mark.embedded
-@pytest.mark.xfail(strict=True, reason="case 1.1 tracking (1450 regions in (xhat, r), 5 "
-                   "stages) needs ~69.6 KB of AVR flash in layout 'domain' (tables 66.6 KB, "
-                   "step 2.9 KB): it misses the ATmega328P's 32 KB by ~37 KB "
-                   "(docs/codegen.md); strict, so a flash saving that makes it fit shows")
-def test_case_1_1_tracking_flash_on_the_atmega328p(case11, tmp_path):
+def test_case_1_1_tracking_fits_the_atmega328p_in_layout_lattice(case11, tmp_path):
+    """Case 1.1 tracking (1,450 regions in (xhat, r), 5 stages) in layout "lattice"
+    (tubempc.codegen.lattice): under the ATmega328P's 32 KB; the layout "domain" did not fit
+    (69.6 KB, measured and printed beside it). The simavr loop is bit-identical to the host
+    build and replayed through the Python controller."""
     needs("avr")
-    res = export_c(case11, tmp_path / "fw", target="avr", precision="float32",
-                   scenario=default_scenario(case11, steps=100))
-    code, tables = _avr_object_sizes(res.outdir)
+    needs("host")
+    sc = default_scenario(case11, steps=60)
+    dom = export_c(case11, tmp_path / "dom", target="avr", precision="float32", scenario=sc)
+    dom_code, dom_tables = _avr_object_sizes(dom.outdir)
+    res = export_c(case11, tmp_path / "fw", target="avr", precision="float32", scenario=sc,
+                   layout="lattice")
+    dims = dims_of(res)
+    host = run_loop(res.outdir, "host", dims)
+    run = run_loop(res.outdir, "avr", dims)
+    sz = sizes(res.outdir, "avr")
     c = res.compact
-    print(f"tracking case 1.1 on the ATmega328P (layout {c.layout}, {res.tables.n_regions} "
-          f"regions, {len(c.law_f)} laws, {c.n_nodes} tree nodes, {c.n_hyperplanes} "
-          f"hyperplanes): tables {tables} B + step {code} B = {tables + code} B of flash, "
-          f"{tables + code - 32 * 1024:+d} B against 32 KB")
-    assert 0 < code < tables
-    assert tables + code < 32 * 1024  # ATmega328P flash: 32 KB
+    print(f"tracking case 1.1 on the ATmega328P: layout lattice ({res.tables.n_regions} "
+          f"regions, {len(c.law_f)} laws, {int(c.lat_term_start[-1])} terms, "
+          f"{c.lat_bits.size} B of bit sets, {c.n_hyperplanes} domain hyperplanes): flash "
+          f"{sz.flash} B (tables {sz.tables} B, step {sz.code} B), RAM {sz.ram} B, stack <= "
+          f"{sz.stack} B, {np.median(run.per_step):.0f} / {run.per_step.max():.0f} cycles per "
+          f"step (median / max; {run.per_step.max() / 16e3:.1f} ms at 16 MHz); layout domain: "
+          f"tables {dom_tables} B + step {dom_code} B = {dom_tables + dom_code} B")
+    assert dom_tables + dom_code > 32 * 1024  # what the lattice is for
+    assert 0 < sz.tables < sz.flash < 32 * 1024  # ATmega328P flash: 32 KB
+    assert sz.ram + sz.stack < 2 * 1024 and sz.ram < 256
+    assert run.raw == host.raw and len(run.raw) == 60  # every bit of every step
+    du, dx = _python_replay(case11, run, res.scenario)
+    assert du <= CODEGEN_TRACKING_FLOAT32_TOL and dx <= CODEGEN_TRACKING_FLOAT32_TOL
 
 
 @pytest.mark.embedded

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tubempc.errors import DimensionError
 from tubempc.mpqp import MPQP
 from tubempc.mpqp.tree import build_tree, depth_cap, leaf_size_of
 from tubempc.sets import Polytope
@@ -122,3 +123,54 @@ def test_tree_depth_is_bounded_and_leaves_are_sorted():
         assert np.all(np.diff(leaf) > 0)  # increasing index: the linear scan's order
     assert t.n_leaf_items == sum(x.size for x in t.leaf_regions)
     assert leaf_size_of(10) == 6 and leaf_size_of(10**6) == 32
+
+
+def _labelled(sol, decimals=9):
+    """Each region's label: the index of its u_0 law (equal laws, rounded, share a label)."""
+    laws = np.array([np.r_[r.gain[0], r.offset[0]] for r in sol.regions])
+    _, lab = np.unique(np.round(laws, decimals), axis=0, return_inverse=True)
+    return lab.reshape(-1)
+
+
+@pytest.mark.parametrize("which", ["double integrator", "oscillator"])
+def test_labelled_tree_leaves_name_the_law_of_the_region_holding_the_point(which):
+    """build_tree(labels=...) (the firmware's law tree): a leaf whose regions share one label
+    gives that label at every point of its cell inside the regions; other leaves keep their
+    regions in increasing order; a region holding the point is always listed (linear scan).
+    Also on an oscillator that is not in the repository."""
+    sol = (_oscillator() if which == "oscillator" else double_integrator(10)).solve()
+    lab = _labelled(sol)
+    regs = sol.regions
+    t = build_tree([r.H for r in regs], [r.h for r in regs], [r.vertices for r in regs],
+                   sol.region_tolerance, labels=lab)
+    rng = np.random.default_rng(4)
+    n_single = 0
+    for leaf in t.leaf_regions:
+        assert np.all(np.diff(leaf) > 0)
+        n_single += int(np.unique(lab[leaf]).size == 1)
+    assert n_single >= 0.9 * len(t.leaf_regions)
+    X = sol._sample_inside(3000, rng)
+    for th in X:
+        inside = set(_first_inside(sol, th))
+        leaf, steps = _walk(t, th)
+        assert steps <= t.depth
+        listed = set(t.leaf_regions[leaf].tolist())
+        assert inside & listed, f"no region holding {th} is listed in leaf {leaf}"
+        if len(set(lab[list(listed)].tolist())) == 1:  # the leaf names one law: the right one
+            assert lab[next(iter(listed))] in {lab[r] for r in inside}
+    with pytest.raises(DimensionError, match="labels"):
+        build_tree([r.H for r in regs], [r.h for r in regs], [r.vertices for r in regs],
+                   sol.region_tolerance, labels=lab[:-1])
+
+
+def _oscillator():
+    """Not in the repository: x+ = [[0.95, 0.3], [-0.3, 0.9]] x + [0; 0.4] u, |x| <= 4,
+    |u| <= 0.8, N = 4, R = 0.5, P_f from the DARE."""
+    import scipy.linalg as sla
+
+    from tubempc.mpqp import condensed_mpc
+
+    A, B = np.array([[0.95, 0.3], [-0.3, 0.9]]), np.array([[0.0], [0.4]])
+    X, U = Polytope.box([-4.0, -4.0], [4.0, 4.0]), Polytope.box([-0.8], [0.8])
+    P = sla.solve_discrete_are(A, B, np.eye(2), 0.5 * np.eye(1))
+    return condensed_mpc(A, B, np.eye(2), 0.5 * np.eye(1), P, 4, X, U, None, X)

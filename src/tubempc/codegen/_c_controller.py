@@ -366,11 +366,13 @@ def controller_source(layout: str, family: str = "offline-tube") -> str:
     """The step's C source for the table ``layout`` ("regions" or "domain") and the design
     ``family`` ("offline-tube"; "scheduled-tube": the step of
     :mod:`tubempc.codegen._c_scheduled`; "tracking-tube": :mod:`tubempc.codegen._c_tracking`)."""
+    from tubempc.codegen._c_lattice import LOCATE_LATTICE_C
     from tubempc.codegen._c_scheduled import SCHEDULED_STEP_C
     from tubempc.codegen._c_tracking import TRACKING_STEP_C, TRACKING_STEP_END_C
     from tubempc.codegen.tables import SCHEDULED_FAMILY, TRACKING_FAMILY
 
-    locate = LOCATE_DOMAIN_C if layout == "domain" else LOCATE_REGIONS_C
+    locate = {"domain": LOCATE_DOMAIN_C, "lattice": LOCATE_LATTICE_C}.get(layout,
+                                                                          LOCATE_REGIONS_C)
     step = {SCHEDULED_FAMILY: SCHEDULED_STEP_C,
             TRACKING_FAMILY: TRACKING_STEP_C + observer_tail("lam") + TRACKING_STEP_END_C,
             }.get(family, TUBE_STEP_C + observer_tail("w"))

@@ -33,10 +33,12 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
                    help="working precision (default float32; float64 is not available on avr)")
     p.add_argument("--out", type=Path, default=Path("out/codegen"),
                    help="output folder (default out/codegen)")
-    p.add_argument("--layout", choices=("regions", "domain"), default=None,
+    p.add_argument("--layout", choices=("regions", "domain", "lattice"), default=None,
                    help="tables: 'regions' checks every region's rows exactly as the Python "
                         "law does; 'domain' checks the stage domain for single-candidate "
-                        "leaves (about half the flash). Default: domain on avr, else regions")
+                        "leaves (about half the flash); 'lattice' (one input) stores the law "
+                        "as a max-min of its pieces, no tree (smallest). Default: domain on "
+                        "avr, else regions")
     p.add_argument("--steps", type=int, default=200,
                    help="closed-loop steps of the test harness (default 200)")
     p.add_argument("--report", action="store_true",

@@ -69,6 +69,13 @@ class CompactTables:
     node_coef: np.ndarray | None = None  # (nodes, nx - 1) a_j / a_p, j != p
     node_q: np.ndarray | None = None  # (nodes,) c / a_p
     node_meta: np.ndarray | None = None  # (nodes,) 2 p + (a_p < 0)
+    # layout "lattice" (tubempc.codegen.lattice.LatticeTables; dom_start / dom_hp as "domain")
+    lat_law_start: np.ndarray | None = None
+    lat_law: np.ndarray | None = None
+    lat_term_start: np.ndarray | None = None
+    lat_bits_start: np.ndarray | None = None
+    lat_bits: np.ndarray | None = None  # uint8 bit sets
+    lat_certificate: tuple[float, int] | None = None  # (largest relative excess, LPs)
 
     @property
     def node_children_c(self) -> np.ndarray:
@@ -85,6 +92,8 @@ class CompactTables:
     def max_depth(self) -> int:
         """The most node tests on a root-to-leaf walk of any stage (the C loop bound)."""
         depth = 0
+        if self.n_nodes == 0:  # layout "lattice": no tree
+            return 0
         for root in self.stage_root:
             frontier, d = [int(root)], 0
             while frontier:
@@ -109,9 +118,11 @@ class CompactTables:
         idx = (self.node_hp.size + self.node_children.size + self.stage_root.size
                + self.leaf_start.size + self.leaf_items.size + self.row_start.size
                + self.row_hp.size)
-        for extra in (self.dom_start, self.dom_hp, self.region_law):
+        for extra in (self.dom_start, self.dom_hp, self.region_law, self.lat_law_start,
+                      self.lat_law, self.lat_term_start, self.lat_bits_start):
             idx += 0 if extra is None else extra.size
-        return int(reals * real_bytes + idx * index_bytes)
+        bits = 0 if self.lat_bits is None else self.lat_bits.size
+        return int(reals * real_bytes + idx * index_bytes + bits)
 
 
 def _round(a: np.ndarray, precision: str) -> np.ndarray:
@@ -168,7 +179,9 @@ def _dedup_laws(F: np.ndarray, f: np.ndarray, precision: str
     first region using them, and the law index of every region."""
     q = CODEGEN_LAW_MERGE_TOL_FLOAT32 if precision == "float32" else CODEGEN_LAW_MERGE_TOL_FLOAT64
     L = np.hstack([F.reshape(F.shape[0], -1), f])
-    key = np.round(L / q).astype(np.int64) if L.size else np.zeros((0, 1), np.int64)
+    # float keys (not int64: entries above ~9e4 would overflow the cast at q = 1e-14 and
+    # merge different laws); +0.0 folds -0.0 into 0.0
+    key = np.round(L / q) + 0.0 if L.size else np.zeros((0, 1))
     _, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
     order = np.argsort(first, kind="stable")
     rank = np.empty_like(order)
@@ -192,8 +205,14 @@ def compact_tables(t: FirmwareTables, precision: str, layout: str = "regions",
             raise CodegenError("layout 'domain' needs one domain polytope per stage and the "
                                "vertices of every region")
         return _compact_domain(t, precision, domains, vertices)
+    if layout == "lattice":
+        if domains is None or len(domains) != t.n_stages or vertices is None \
+                or len(vertices) != t.n_regions:
+            raise CodegenError("layout 'lattice' needs one domain polytope per stage and the "
+                               "vertices of every region")
+        return _compact_lattice(t, precision, domains, vertices)
     if layout != "regions":
-        raise CodegenError(f"layout must be 'regions' or 'domain'; got {layout!r}")
+        raise CodegenError(f"layout must be 'regions', 'domain' or 'lattice'; got {layout!r}")
     N = np.vstack([t.node_normals, t.row_H])
     c = np.concatenate([t.node_offsets, t.row_h])
     hp, code = _encode(N, c, precision)
@@ -271,15 +290,33 @@ def domain_inputs(design: object) -> tuple[list[tuple[np.ndarray, np.ndarray]],
     return stage_domains(design), verts
 
 
+def _hull(V: np.ndarray):
+    """qhull's hull of ``V``; neighbouring regions repeat each vertex up to rounding, and in 4-D
+    and more those near-duplicates can make qhull fail (a "wide merge"): then the hull of the
+    vertices merged on a 1e-12, then a 1e-10 grid (moving the hull by at most that, far below
+    the region tolerance) is taken."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        return ConvexHull(V)
+    except QhullError:
+        pass
+    for decimals in (12, 10):
+        try:
+            return ConvexHull(np.unique(np.round(V, decimals), axis=0))
+        except QhullError:
+            continue
+    raise CodegenError(f"the convex hull of the stage's {V.shape[0]} region vertices failed "
+                       "in qhull: use layout 'regions'")
+
+
 def stage_domains(design: object) -> list[tuple[np.ndarray, np.ndarray]]:
     """Per stage, the convex hull of all region vertices of its law (the mpQP's feasible
     set, convex) as unit rows ``A x <= b``."""
-    from scipy.spatial import ConvexHull
-
     out = []
     for st in design.stages:  # type: ignore[attr-defined]
         V = np.vstack([np.asarray(r.vertices) for r in st.law.solution.regions])
-        hull = ConvexHull(V)
+        hull = _hull(V)
         E = hull.equations  # n' x + c <= 0 inside, unit normals
         A, b = E[:, :-1], -E[:, -1]
         # qhull reports a facet once per simplex of a triangulated facet: drop repeats
@@ -352,3 +389,33 @@ def _compact_domain(t: FirmwareTables, precision: str,
         layout="domain", dom_start=_ro(d_start, np.int64),
         dom_hp=_ro(code[:n_dom], np.int64),
         region_law=_ro(law_idx[checked_arr] if checked_arr.size else np.zeros(0), np.int64))
+
+
+def _compact_lattice(t: FirmwareTables, precision: str,
+                     domains: list[tuple[np.ndarray, np.ndarray]],
+                     vertices: list[np.ndarray]) -> CompactTables:
+    """Layout "lattice" (:mod:`tubempc.codegen.lattice`): no tree and no region rows; the
+    stage domains' facets, the distinct laws and the max-min terms as bit sets."""
+    from tubempc.codegen.lattice import lattice_tables
+
+    F, f, law_idx = _dedup_laws(*_laws(t), precision)
+    rs = t.row_start
+    lat = lattice_tables(F, f, law_idx, t.regions_per_stage, vertices,
+                         [t.row_H[rs[r]:rs[r + 1]] for r in range(t.n_regions)],
+                         [t.row_h[rs[r]:rs[r + 1]] for r in range(t.n_regions)])
+    d_start = np.concatenate([[0], np.cumsum([A.shape[0] for A, _ in domains])])
+    nx = t.np_
+    hp, code = _encode(np.vstack([A for A, _ in domains]).reshape(-1, nx),
+                       np.concatenate([b for _, b in domains]), precision)
+    empty = _ro(np.zeros(0), np.int64)
+    return CompactTables(
+        precision=precision, hp_normal=_ro(hp[:, :nx]), hp_offset=_ro(hp[:, nx]),
+        node_hp=empty, node_children=_ro(np.zeros((0, 2)), np.int64),
+        stage_root=_ro(np.zeros(t.n_stages), np.int64), leaf_start=empty, leaf_items=empty,
+        row_start=empty, row_hp=empty, law_F=_ro(F), law_f=_ro(f), layout="lattice",
+        dom_start=_ro(d_start, np.int64), dom_hp=_ro(code, np.int64),
+        region_law=_ro(law_idx, np.int64),
+        lat_law_start=_ro(lat.law_start, np.int64), lat_law=_ro(lat.law, np.int64),
+        lat_term_start=_ro(lat.term_start, np.int64),
+        lat_bits_start=_ro(lat.bits_start, np.int64), lat_bits=_ro(lat.bits, np.uint8),
+        lat_certificate=(lat.certified_excess, lat.n_lp))

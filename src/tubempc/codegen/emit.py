@@ -29,10 +29,12 @@ from tubempc.codegen.tables import (
     firmware_tables,
 )
 
-__all__ = ["TARGETS", "LoopScenario", "export_c", "ExportResult"]
+__all__ = ["LAYOUTS", "TARGETS", "LoopScenario", "export_c", "ExportResult"]
 
 #: Build targets of the generated Makefile.
 TARGETS = ("host", "cortex-m4", "cortex-m3", "avr")
+#: Table layouts (tubempc.codegen.compact; "lattice": tubempc.codegen.lattice).
+LAYOUTS = ("regions", "domain", "lattice")
 
 
 @dataclass(frozen=True)
@@ -94,7 +96,14 @@ _INDEX_TABLES = ("stage_root", "node_hp", "node_children", "leaf_start", "leaf_i
                  "row_start", "row_hp")
 
 
+#: Layout "lattice": no tree, no region rows (tubempc.codegen.lattice).
+_LATTICE_INDEX_TABLES = ("dom_start", "dom_hp", "lat_law_start", "lat_law", "lat_term_start",
+                         "lat_bits_start")
+
+
 def _index_tables(c: CompactTables) -> tuple[str, ...]:
+    if c.layout == "lattice":
+        return _LATTICE_INDEX_TABLES
     if c.layout == "domain":
         return tuple(n for n in _INDEX_TABLES if n != "node_hp") + ("dom_start", "dom_hp",
                                                                     "region_law")
@@ -197,12 +206,20 @@ int tmpc_locate(unsigned stage, const tmpc_real xhat[TMPC_NP]);
 def _data_header(t: FirmwareTables, c: CompactTables, precision: str) -> str:
     bits = _index_bits(t, c)
     biggest = max(_table(t, c, n).size for n in _real_tables(c, t) + _index_tables(c))
+    if c.lat_bits is not None:  # byte offsets into the lattice's bit sets
+        biggest = max(biggest, c.lat_bits.size)
     uoff = "uint16_t" if biggest < 2 ** 16 else "uint32_t"
     rd_idx = "pgm_read_word" if bits == 16 else "pgm_read_dword"
     externs = "".join(f"extern const tmpc_real tmpc_tab_{n}[] TMPC_ROM;\n"
                       for n in _real_tables(c, t))
     externs += "".join(f"extern const tmpc_index tmpc_tab_{n}[] TMPC_ROM;\n"
                        for n in _index_tables(c))
+    lattice = ""
+    if c.layout == "lattice":
+        externs += "extern const uint8_t tmpc_tab_lat_bits[] TMPC_ROM;\n"
+        lattice = ("/* layout lattice: the most distinct laws of a stage (tmpc_locate's work "
+                   "array) */\n"
+                   f"#define TMPC_LAT_MAX_LAWS {_lattice_max_laws(c)}\n")
     return f"""/* tubempc firmware tables (generated, internal). */
 #ifndef TUBEMPC_DATA_H
 #define TUBEMPC_DATA_H
@@ -217,10 +234,12 @@ def _data_header(t: FirmwareTables, c: CompactTables, precision: str) -> str:
 #define TMPC_ROM PROGMEM  /* tables in flash; 2 KB of RAM could not hold them */
 #define TMPC_RD_REAL(p) pgm_read_float(p)
 #define TMPC_RD_IDX(p) ((tmpc_index){rd_idx}(p))
+#define TMPC_RD_BYTE(p) pgm_read_byte(p)
 #else
 #define TMPC_ROM          /* const tables go to flash (.rodata) on Cortex-M */
 #define TMPC_RD_REAL(p) (*(p))
 #define TMPC_RD_IDX(p) (*(p))
+#define TMPC_RD_BYTE(p) (*(p))
 #endif
 
 typedef int{bits}_t tmpc_index;
@@ -230,7 +249,7 @@ typedef {uoff} tmpc_uoff;
 /* region membership H x - h <= tol and the simplex check (tubempc.tolerances) */
 #define TMPC_REGION_TOL ((tmpc_real){_real(t.region_tol(precision), precision)})
 #define TMPC_SIMPLEX_TOL ((tmpc_real){_real(t.simplex_tol(precision), precision)})
-{_reference_defines(t, precision)}
+{_reference_defines(t, precision)}{lattice}
 {externs}
 #endif
 """
@@ -263,7 +282,14 @@ def _data_source(t: FirmwareTables, c: CompactTables, precision: str) -> str:
     for n in _index_tables(c):
         parts.append(_array(f"tmpc_tab_{n}", "tmpc_index", _table(t, c, n), 12,
                             lambda v: str(int(v))))
+    if c.layout == "lattice":
+        parts.append(_array("tmpc_tab_lat_bits", "uint8_t", c.lat_bits, 16,
+                            lambda v: str(int(v))))
     return "".join(parts)
+
+
+def _lattice_max_laws(c: CompactTables) -> int:
+    return int(max(1, np.max(np.diff(c.lat_law_start), initial=1)))
 
 
 def _default_scenario(design: Any) -> LoopScenario:
@@ -340,7 +366,9 @@ def export_c(design: Any, outdir: str | Path, target: str = "host",
     layout:
         ``"regions"`` (every region checked by its rows, exactly as
         :meth:`PWASolution.evaluate`) or ``"domain"`` (smaller: single-candidate leaves check
-        the stage law's convex domain instead; see :mod:`tubempc.codegen.compact`). Default
+        the stage law's convex domain instead; see :mod:`tubempc.codegen.compact`) or
+        ``"lattice"`` (smallest, single input only: no tree, the law as the max-min of its
+        distinct pieces inside the stage's domain; see :mod:`tubempc.codegen.lattice`). Default
         (None): ``"domain"`` on AVR, where the 32 KB flash of the ATmega328P does not hold the
         case-1.1 law in the ``"regions"`` layout, ``"regions"`` elsewhere.
 
@@ -360,9 +388,9 @@ def export_c(design: Any, outdir: str | Path, target: str = "host",
     tables = firmware_tables(design)
     if layout is None:
         layout = default_layout(target)
-    if layout not in ("regions", "domain"):
-        raise CodegenError(f"layout must be 'regions' or 'domain'; got {layout!r}")
-    domains, verts = domain_inputs(design) if layout == "domain" else (None, None)
+    if layout not in LAYOUTS:
+        raise CodegenError(f"layout must be one of {', '.join(LAYOUTS)}; got {layout!r}")
+    domains, verts = domain_inputs(design) if layout != "regions" else (None, None)
     compact = compact_tables(tables, precision, layout, domains, verts)
     sc = _check_scenario(scenario or _default_scenario(design), tables.nx, tables.nr)
     out = Path(outdir)

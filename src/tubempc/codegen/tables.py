@@ -40,7 +40,8 @@ from tubempc.tolerances import (
     SIMPLEX_TOL,
 )
 
-__all__ = ["CodegenError", "FirmwareTables", "firmware_tables", "region_tolerance",
+__all__ = ["CodegenError", "FirmwareTables", "LawDesign", "firmware_tables", "law_design",
+           "region_tolerance",
            "PRECISIONS", "SCHEDULED_FAMILY", "TRACKING_FAMILY"]
 
 #: Supported working precisions of the generated C.
@@ -286,3 +287,81 @@ def _walk_depth(children: np.ndarray, stage: int) -> int:
                                  f"({children.shape[0]} nodes, a node is reached twice)")
         frontier = [int(c) for k in frontier for c in children[k] if c >= 0]
     return depth
+
+
+@dataclass(frozen=True)
+class _LawStage:
+    law: Any
+
+
+@dataclass(frozen=True)
+class _ExplicitLaw:
+    solution: Any
+    kind: str = "explicit"
+
+
+@dataclass(frozen=True)
+class _Vertices:
+    vertices: np.ndarray
+
+
+@dataclass(frozen=True)
+class _LawSystem:
+    nx: int
+    nu: int
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    W: _Vertices
+    V: _Vertices
+    ny: int = 1
+    n_vertices: int = 1
+
+
+@dataclass(frozen=True)
+class LawDesign:
+    """A bare explicit law ``u = kappa(theta)`` (a :class:`~tubempc.mpqp.PWASolution`
+    restricted to the outputs the firmware needs) presented as a one-stage design of the
+    scheduled family, whose stored law is the mpQP's law itself (z = (0, u), K = 0, see the
+    module docstring). :func:`~tubempc.codegen.export_c` then writes its point location and
+    law, ``tmpc_locate(1, theta)`` and ``tmpc_law(1, theta, u)``, in any table layout: how the
+    generated point location is measured and checked on mpQP laws that are not designs
+    (``benchmarks/pointlocation.py``). The step and observer tables are zeros (one vertex, one
+    output) and are not meant to be run.
+    """
+
+    solution: Any
+    safe_input: np.ndarray
+    kind: str = SCHEDULED_FAMILY
+
+    @property
+    def stages(self) -> tuple[_LawStage, ...]:
+        return (_LawStage(_ExplicitLaw(self.solution)),)
+
+    @property
+    def system(self) -> _LawSystem:
+        nx, nu = self.solution.nth, int(self.safe_input.size)
+        return _LawSystem(nx, nu, np.zeros((1, nx, nx)), np.zeros((1, nx, nu)),
+                          np.zeros((1, 1, nx)), _Vertices(np.zeros((1, nx))),
+                          _Vertices(np.zeros((1, 1))))
+
+    @property
+    def observer_gains(self) -> np.ndarray:
+        return np.zeros((1, self.solution.nth, 1))
+
+
+def law_design(solution: Any, safe_input: Any = None) -> LawDesign:
+    """:class:`LawDesign` of ``solution`` (a PWASolution whose law gives the firmware's
+    output, e.g. ``sol.restrict(prob.rows_u0)``); ``safe_input`` defaults to zeros.
+
+    Raises
+    ------
+    DimensionError
+        If ``safe_input`` does not have one entry per law output.
+    """
+    m = int(np.asarray(solution.regions[0].offset).size) if solution.regions else 0
+    safe = np.zeros(m) if safe_input is None else np.asarray(safe_input, float).reshape(-1)
+    if safe.size != m or m == 0:
+        raise DimensionError(f"safe_input must have one entry per law output ({m}); got "
+                             f"shape {np.shape(safe_input)}")
+    return LawDesign(solution, safe)

@@ -40,6 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tubempc._validation import readonly
+from tubempc.errors import DimensionError
 
 __all__ = ["PointLocationTree", "build_tree", "depth_cap", "leaf_size_of"]
 
@@ -135,22 +136,37 @@ def _canonical_hyperplanes(As: list[np.ndarray], bs: list[np.ndarray], tol: floa
 
 def build_tree(region_A: list[np.ndarray], region_b: list[np.ndarray],
                region_vertices: list[np.ndarray], tol: float, *,
-               leaf: int | None = None) -> PointLocationTree:
+               leaf: int | None = None, labels: np.ndarray | None = None,
+               n_candidates: int = _N_CANDIDATES, max_depth: int | None = None
+               ) -> PointLocationTree:
     """Build the truncated tree (see the module docstring) from regions' facets and vertices.
 
     ``tol`` decides when a region has volume on a side: some vertex beyond the hyperplane by
     more than ``tol``. ``leaf`` overrides :func:`leaf_size_of`. Deterministic: the same regions
     give the same tree.
+
+    ``labels`` (one integer per region, e.g. the index of its input law) builds a tree over
+    *labels* instead (the firmware's layout "domain", :mod:`tubempc.codegen.lawtree`): a node
+    whose regions all have one label is a leaf whatever its size, no other node is truncated
+    by size (``leaf`` defaults to 1), and a split is scored by the labels each side must still
+    tell apart, ``3 max(l_left, l_right) + 2 min(l_left, l_right)``, then by the regions on
+    both sides. ``n_candidates`` hyperplanes are sampled at a node (default ``_N_CANDIDATES``);
+    ``max_depth`` overrides :func:`depth_cap`.
     """
     R = len(region_A)
-    leaf_size = leaf_size_of(R) if leaf is None else int(leaf)
+    if labels is not None:
+        labels = np.asarray(labels, dtype=np.int64).reshape(-1)
+        if labels.size != R:
+            raise DimensionError(f"labels must have one entry per region ({R}); got shape "
+                                 f"{labels.shape}")
+    leaf_size = (1 if labels is not None else leaf_size_of(R)) if leaf is None else int(leaf)
     nth = region_A[0].shape[1] if R else 1
     if R <= max(1, leaf_size):
         return PointLocationTree(_ro(np.zeros((1, nth))), _ro(np.zeros(1)),
                                  _ro(np.array([[-1, -1]], dtype=np.int64)),
                                  (_ro(np.arange(R, dtype=np.int64)),), 1)
-    b = _Builder(region_A, region_b, region_vertices, tol)
-    cap = depth_cap(R)
+    b = _Builder(region_A, region_b, region_vertices, tol, labels, int(n_candidates))
+    cap = depth_cap(R) if max_depth is None else int(max_depth)
     normals: list[np.ndarray] = []
     offsets: list[float] = []
     children: list[list[int]] = []
@@ -160,7 +176,8 @@ def build_tree(region_A: list[np.ndarray], region_b: list[np.ndarray],
     stack: list[tuple[np.ndarray, int, int, int]] = [(np.arange(R), -1, 0, 1)]
     while stack:
         S, parent, side, d = stack.pop()
-        split = b.split(S) if S.size > leaf_size and d <= cap else None
+        split = (b.split(S) if S.size > leaf_size and d <= cap and not b.one_label(S)
+                 else None)
         if split is None:
             leaves.append(np.asarray(S, dtype=np.int64))
             ref = -len(leaves)
@@ -191,8 +208,11 @@ def build_tree(region_A: list[np.ndarray], region_b: list[np.ndarray],
 class _Builder:
     """Per-region data of one build: hyperplanes (CSR per region), vertices, vertex boxes."""
 
-    def __init__(self, region_A, region_b, region_vertices, tol):
+    def __init__(self, region_A, region_b, region_vertices, tol, labels=None,
+                 n_candidates=_N_CANDIDATES):
         self.tol = tol
+        self.labels = labels
+        self.n_cand = n_candidates
         self.P_A, self.P_b, self.f_start, self.f_hp = _canonical_hyperplanes(
             region_A, region_b, max(tol, 1e-12) * 10)
         self.n_facets = np.diff(self.f_start)
@@ -206,7 +226,7 @@ class _Builder:
     def _candidates(self, S: np.ndarray) -> np.ndarray:
         """A sample of the node's facet hyperplanes that cut the vertex box of its regions."""
         lo, hi = self.lo[S].min(axis=0), self.hi[S].max(axis=0)
-        k = 4 * _N_CANDIDATES
+        k = 4 * self.n_cand
         rs = S[self.rng.integers(0, S.size, k)]
         pick = self.f_start[rs] + (self.rng.random(k) * self.n_facets[rs]).astype(np.int64)
         cand = np.unique(self.f_hp[pick])
@@ -214,9 +234,13 @@ class _Builder:
         ext = np.abs(PA) @ (0.5 * (hi - lo))
         mid = PA @ (0.5 * (hi + lo)) - self.P_b[cand]
         cand = cand[np.abs(mid) < ext - self.tol]
-        if cand.size > _N_CANDIDATES:
-            cand = cand[np.sort(self.rng.choice(cand.size, _N_CANDIDATES, replace=False))]
+        if cand.size > self.n_cand:
+            cand = cand[np.sort(self.rng.choice(cand.size, self.n_cand, replace=False))]
         return cand
+
+    def one_label(self, S: np.ndarray) -> bool:
+        """Whether the regions ``S`` all carry one label (a leaf of a labelled tree)."""
+        return self.labels is not None and np.unique(self.labels[S]).size == 1
 
     def split(self, S: np.ndarray) -> tuple[int, np.ndarray, np.ndarray] | None:
         """The chosen hyperplane and the regions of each side, or None (a leaf)."""
@@ -240,6 +264,16 @@ class _Builder:
         if not np.any(ok):
             return None
         worst = np.iinfo(np.int64).max
+        if self.labels is not None:  # labels left to tell apart on each side, then duplicates
+            lab = self.labels[S]
+            n_l = np.zeros(cand.size, dtype=np.int64)
+            n_r = np.zeros(cand.size, dtype=np.int64)
+            for i in np.flatnonzero(ok):
+                n_l[i], n_r[i] = np.unique(lab[left[i]]).size, np.unique(lab[right[i]]).size
+            primary = 3 * np.maximum(n_l, n_r) + 2 * np.minimum(n_l, n_r)
+            score = np.where(ok, primary * (2 * n + 1) + nl + nr, worst)
+            j = int(np.argmin(score))
+            return int(cand[j]), S[left[j]], S[right[j]]
         bal = ok & (big <= _BALANCE * n)
         if np.any(bal):  # balanced: fewest duplicated regions, then the smaller larger side
             score = np.where(bal, (nl + nr) * (n + 1) + big, worst)
