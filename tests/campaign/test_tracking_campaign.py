@@ -135,6 +135,29 @@ def test_the_batch_loop_is_simulate_tracking_on_the_same_sequences(osc, model):
     assert res.violations[1:].sum() == 0 and out.value_violations[1:].sum() == 0
 
 
+def test_the_batch_adversary_is_the_scalar_one_under_reference_steps(osc, model):
+    """tubempc.sim.Adversarial previews the law through ReferenceLoop.preview() (at the
+    current reference); the batch adversary reads the same law values off the batch step."""
+    from tubempc.sim import Adversarial, simulate
+    from tubempc.sim.campaign.families import BatchAdversarial
+    from tubempc.tracking import ReferenceLoop
+
+    rng = np.random.default_rng(17)
+    R, T = 5, 40
+    x0, xhat0 = sample_tracking_initial(model, R, rng, error="vertices")
+    refs = sample_references(model, R, T, rng, period=10.0, unreachable=0.3)
+    res, _ = simulate_tracking_batch(model, x0, xhat0, T, BatchAdversarial(), refs,
+                                     record=True)
+    for r in range(R):
+        loop = ReferenceLoop(osc.controller(xhat0[r]), refs[:, r])
+        scalar = simulate(LPVPlant(osc.system), loop, x0[r], xhat0[r], T,
+                          Adversarial(osc.system))
+        np.testing.assert_array_equal(res.trajectories["lam"][:, r], scalar.lam)
+        np.testing.assert_allclose(res.trajectories["x"][:, r], scalar.x, rtol=0, atol=1e-12)
+    assert res.violations.sum() == 0
+    assert res.worst_margin.min() < 1e-5          # it drives a tube to its certified edge
+
+
 @pytest.mark.parametrize("family", list(FAMILIES))
 def test_every_family_holds_and_held_references_settle(model, family):
     rng = np.random.default_rng(list(FAMILIES).index(family))

@@ -403,6 +403,11 @@ def simulate_tracking_batch(model: TrackingBatchModel, x0: Any, xhat0: Any, step
     same = np.zeros((steps, R), dtype=bool)
     if steps > 1:
         same[1:] = np.all(refs[1:] == refs[:-1], axis=2)
+    # theta_s(r) of every distinct level, in one vectorised evaluation of its explicit law
+    theta_s = np.zeros((steps, R, model.n_theta))
+    if steps:
+        levels, which = np.unique(refs.reshape(-1, nr), axis=0, return_inverse=True)
+        theta_s = model.closest_admissible(levels)[which.reshape(-1)].reshape(steps, R, -1)
     seg_start = np.zeros(R, dtype=np.int64)   # first step of the current segment
     tally = _Tally(x, xhat, record)
     nominal_cost = np.zeros(R)
@@ -443,8 +448,7 @@ def simulate_tracking_batch(model: TrackingBatchModel, x0: Any, xhat0: Any, step
         new = act & ~same[k]
         if new.any():
             out["segments"] += new
-            ts = model.closest_admissible(r[new])
-            gap = np.max(np.abs(ts @ model.G.T - r[new]), axis=1)
+            gap = np.max(np.abs(theta_s[k][new] @ model.G.T - r[new]), axis=1)
             out["unreachable_segments"][np.flatnonzero(new)] += gap > scale
             seg_start[new] = k
         # the end of a segment (the next step changes r, or the run ends here)
@@ -452,7 +456,7 @@ def simulate_tracking_batch(model: TrackingBatchModel, x0: Any, xhat0: Any, step
         ends &= ~same[k + 1] if k + 1 < steps else np.ones(R, dtype=bool)
         if ends.any():
             idx = np.flatnonzero(ends)
-            ts = model.closest_admissible(r[idx])
+            ts = theta_s[k][idx]
             depth = model.settled_tube.margins(x[idx] - ts @ model.Mx.T)
             terr = np.max(np.abs(theta[idx] - ts), axis=1)
             out["settle_checked"][idx] += 1
