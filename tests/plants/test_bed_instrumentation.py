@@ -34,15 +34,16 @@ NOISE_2PCT = 1.4  # +-2 % of 70 C
 
 @pytest.fixture(scope="module")
 def variants():
-    return engineered_variants(["3.1", "3.2"])
+    return engineered_variants(["3.1", "3.2", "3.1-inlet"])
 
 
-@pytest.mark.parametrize("name", ["3.1", "3.2"])
+@pytest.mark.parametrize("name", ["3.1", "3.2", "3.1-inlet"])
 def test_heat_release_variant_certified_at_2pct_noise(variants, name):
     m, d, tc = variants[name]
     assert d.noise_K == NOISE_2PCT and d.ok, d.margins
     assert min(d.margins.values()) >= CERTIFICATE_MARGIN
-    assert d.setpoint_bound < 2.0  # under 2 K even at the +-2 % noise
+    # under 2 K at the +-2 % noise; with the +-2 % inlet (1.04 K) as well, under 2.5 K
+    assert d.setpoint_bound < (2.5 if d.inlet_K > 1.0 else 2.0)
     # E2 by hand: the e interval's image under e+ = (a - l) e + r + b w - c v_Q - l v_T
     alpha = d.a - d.gain_T
     spread = d.b * d.inlet_K + d.c * d.power_noise_W + d.gain_T * d.noise_K
@@ -76,10 +77,10 @@ def test_proven_residual_holds_at_sampled_points(variants):
     assert worst > 0.3 * max(-d.r_range[0], d.r_range[1])  # the bound is not vacuous
 
 
-@pytest.mark.parametrize("name", ["3.1", "3.2"])
+@pytest.mark.parametrize("name", ["3.1", "3.2", "3.1-inlet"])
 def test_twin_runs_hold_every_set(variants, name):
     m, d, tc = variants[name]
-    col = 0 if name == "3.1" else 1
+    col = 0 if name.startswith("3.1") else 1
     rng = np.random.default_rng(11)
     t = np.arange(91)
     paths = [np.full(91, 0.8), np.full(91, 1.2), 1.0 + 0.2 * np.sin(2 * np.pi * t / 17),

@@ -13,7 +13,9 @@ Fluidized bed (report eqs. 3.16-3.17, Tables 3.1, 4.2):
     equilibrium feedforward of the case-3 loop and the bound of its residual;
     :mod:`~tubempc.plants.intervals` and :mod:`~tubempc.plants.bed_enclosure` prove those
     bounds (interval arithmetic on the RK4 map); :mod:`~tubempc.plants.bed_offset_free` and
-    :mod:`~tubempc.plants.bed_offset_free_loop` the loop without the oracle (theta estimated).
+    :mod:`~tubempc.plants.bed_offset_free_loop` the loop without the oracle (theta estimated);
+    :mod:`~tubempc.plants.bed_instrumentation` and :mod:`~tubempc.plants.bed_instrumentation_loop`
+    the +-2 % noise cases (noise threshold; the heater-power variant, certified).
 """
 
 from tubempc.plants.bed_analysis import (

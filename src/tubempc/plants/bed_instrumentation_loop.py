@@ -197,15 +197,19 @@ def heat_release_campaign(model: BedDesignModel, design: HeatReleaseDesign,
 
 #: The certified heat-release variants (docs/cases.md, "+-2 % cases"): name -> (case label of
 #: the table, factor box lower, upper, region |x_T|, |u + w| of the stationary proofs, the
-#: transient's regions).  Thermocouple +-1.4 K (+-2 % of 70 C), heater power +-3 W, inlet
-#: +-0.2 K; the start is the report's 67 C.
+#: transient's regions, inlet disturbance bound K).  Thermocouple +-1.4 K (+-2 % of 70 C),
+#: heater power +-3 W; inlet +-0.2 K, or +-1.04 K (+-2 % of the 52.1 C inlet) in the "-inlet"
+#: variants (3.3 and 3.4 at once); the start is the report's 67 C.
+_LEVELS = ((2.5, 14.0), (3.0, 16.0), (4.0, 20.0), (5.0, 30.0))
 ENGINEERED_VARIANTS: dict[str, tuple] = {
-    "3.1": ("3.3 with 3.1", (0.8, 1.0), (1.2, 1.0 + 1e-9), (2.0, 12.0),
-            ((2.5, 14.0), (3.0, 16.0), (4.0, 20.0), (5.0, 30.0))),
-    "3.2": ("3.3 with 3.2", (1.0, 0.8), (1.0 + 1e-9, 1.2), (2.0, 12.0),
-            ((2.5, 14.0), (3.0, 16.0), (4.0, 20.0), (5.0, 30.0))),
+    "3.1": ("3.3 with 3.1", (0.8, 1.0), (1.2, 1.0 + 1e-9), (2.0, 12.0), _LEVELS, 0.2),
+    "3.2": ("3.3 with 3.2", (1.0, 0.8), (1.0 + 1e-9, 1.2), (2.0, 12.0), _LEVELS, 0.2),
     "both": ("3.3 with 3.1+3.2", (0.8, 0.8), (1.2, 1.2), (2.5, 16.0),
-             ((3.0, 20.0), (4.0, 24.0), (5.0, 30.0))),
+             ((3.0, 20.0), (4.0, 24.0), (5.0, 30.0)), 0.2),
+    "3.1-inlet": ("3.3+3.4 with 3.1", (0.8, 1.0), (1.2, 1.0 + 1e-9), (3.0, 14.0),
+                  ((4.0, 20.0), (5.0, 30.0)), 1.04),
+    "3.2-inlet": ("3.3+3.4 with 3.2", (1.0, 0.8), (1.0 + 1e-9, 1.2), (3.0, 14.0),
+                  ((4.0, 20.0), (5.0, 30.0)), 1.04),
 }
 #: The report's start, 3 K below the set point (tubempc.cases.case_3.START).
 START_T: float = -3.0
@@ -227,9 +231,9 @@ def engineered_variants(names: Any = None) -> dict[str, tuple[BedDesignModel, He
 
     out = {}
     for name in (ENGINEERED_VARIANTS if names is None else names):
-        _, lo, hi, (T_half, u_half), levels = ENGINEERED_VARIANTS[name]
+        _, lo, hi, (T_half, u_half), levels, inlet_K = ENGINEERED_VARIANTS[name]
         m = bed_design_model(box=ParameterBox(lo, hi))
-        d = heat_release_design(m, T_half=T_half, u_half=u_half)
+        d = heat_release_design(m, T_half=T_half, u_half=u_half, inlet_K=inlet_K)
         if not d.ok:
             worst = min(d.margins, key=d.margins.get)
             raise InfeasibleDesignError(f"heat-release variant {name}: condition {worst} fails "
@@ -252,8 +256,10 @@ def engineered_variant_rows(runs: int = 300, seed: int = 20260314, steps: int = 
     for name, (m, d, tc) in (engineered_variants() if variants is None else variants).items():
         c = heat_release_campaign(m, d, tc, runs, steps, rng, settle=settle)
         bound = max(tc.T_bound(k, d.setpoint_bound) for k in range(settle, steps + 1))
-        varied = {"3.1": "k_p", "3.2": "dH", "both": "k_p and dH"}.get(name, name)
-        label = (f"noise +-2 % ({d.noise_K:g} K), {varied} "
+        varied = ("k_p and dH" if name == "both" else "k_p" if name.startswith("3.1")
+                  else "dH")
+        inlet = f"inlet +-2 % ({d.inlet_K:g} K), " if d.inlet_K > 0.2 else ""
+        label = (f"{inlet}noise +-2 % ({d.noise_K:g} K), {varied} "
                  f"unknown, heater power measured (+-{d.power_noise_W:g} W): certified, bound "
                  f"{bound:.2f} K after {settle} min, {runs} runs")
         rows.append(RunSummary(ENGINEERED_VARIANTS[name][0], label,
