@@ -156,6 +156,48 @@ def test_explicit_law_matches_the_online_qp(design, corner_runs):
             assert np.max(np.abs(z[:2] - out[:2])) < 1e-6 and abs(z[-1] - out[-1]) < 1e-6
 
 
+@pytest.mark.slow
+def test_a_narrower_parameter_box_not_in_the_repository_certifies_and_holds():
+    """k_p, dH within +-10 % (a bed the repository does not design for): a new proof, a new
+    certificate (every grade admissible), and the twin at its corners with 0 violations."""
+    from tubempc.cases.case_3 import BedScenario
+
+    m = dt.transition_model(0.1)
+    d = dt.transition_design(model=m, spread=0.1)
+    assert min(c.margin for c in d.certificate) >= CERTIFICATE_MARGIN
+    lo, hi = d.theta_set.bounding_box()
+    assert lo[0] < -6.0 and hi[0] > 6.0
+    band = ct.certified_tube(d)
+    for fk, fh in ((0.9, 0.9), (1.1, 1.1), (1.1, 0.9)):
+        scen = BedScenario(m, fk, fh, dt.TRANSITION["inlet_K"], dt.TRANSITION["noise_K"])
+        res, _ = ct.run(d, m, scen, (fk, fh))
+        assert sum(res.violations().values()) == 0 and bool(res.x_in_X[-1])
+        dev = res.x[:-1, 1] - res.xbar[:, 1]
+        assert np.all(dev >= band[0] - 1e-9) and np.all(dev <= band[1] + 1e-9)
+
+
+@pytest.mark.slow
+def test_reproduce_command_writes_the_figure_table_and_design(tmp_path, capsys):
+    from tubempc.cli import main
+
+    out = tmp_path / "transition"
+    assert main(["reproduce", "case-3-transition", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "claim (certified)" in text and "0 violations" in text
+    for name in ("fig-case-3-transition.png", "table-case-3-transition.csv",
+                 "table-case-3-transition.md", "design.json", "summary.json"):
+        assert (out / name).stat().st_size > 0, name
+    import csv
+    import json
+
+    rows = list(csv.DictReader(open(out / "table-case-3-transition.csv")))
+    assert len(rows) == 7 * len(ct.SEGMENTS)  # six corners and the adversary
+    assert all(int(r["violations"]) == 0 for r in rows)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["random_violations"] == 0 and summary["random_steps"] > 0
+    assert min(c["margin"] for c in summary["certificate"]) >= CERTIFICATE_MARGIN
+
+
 @pytest.mark.embedded
 def test_transition_firmware_fits_the_atmega328p(design, tmp_path):
     from tubempc.codegen import export_c

@@ -54,7 +54,8 @@ __all__ = ["SEGMENTS", "SETTLE_BAND_K", "reference_signal", "initial_state", "Ti
 
 #: (grade in C, minutes held): 10 min at 70 C, then the transition; each grade is held long
 #: enough for the slowest scenario to settle into the certified ultimate band (the table).
-SEGMENTS: tuple[tuple[float, int], ...] = ((70.0, 10), (76.0, 50), (64.0, 60), (70.0, 50))
+SEGMENTS: tuple[tuple[float, int], ...] = tuple(zip(dt.GRADES_C, (10, 50, 60, 50),
+                                                    strict=True))
 #: The practical settling band (K) reported beside the certified one.
 SETTLE_BAND_K = 0.5
 SEED = 20261218
@@ -342,6 +343,14 @@ def reproduce(out_dir: str | Path, progress: Callable[..., None] | None = None, 
     theta = design.theta_set.bounding_box()
     say(f"admissible steady states T - 70 C in [{theta[0][0]:.3f}, {theta[1][0]:.3f}] K; "
         f"certified band T - xbar in [{band[0]:.3f}, +{band[1]:.3f}] K")
+    lo_r, hi_r = (float(v) for v in dt.TRANSITION["reference_range"])
+    say(f"claim (certified): for factors on k_p in [{model.box.lower[0]:.2f}, "
+        f"{model.box.upper[0]:.2f}] and on dH in [{model.box.lower[1]:.2f}, "
+        f"{model.box.upper[1]:.2f}] (time-varying included), inlet "
+        f"+-{dt.TRANSITION['inlet_K']} K, noise +-{dt.TRANSITION['noise_K']} K, x0 - xhat0 in "
+        f"the initial error box and every piecewise-constant r in [{lo_r:g}, {hi_r:g}] K: "
+        f"feasible at every sample, x in X, u in U, T - xbar_0,T in [{band[0]:.3f}, "
+        f"+{band[1]:.3f}] K, and for r held, T -> r + that band (no offset-free claim)")
     rows: list[SegmentSummary] = []
     shown: list[tuple[str, Any]] = []
     for label, scen, f0 in scenarios(model) + [("adversarial (time-varying corners)",
