@@ -177,3 +177,13 @@ def test_bad_input_is_refused():
                dict(gain_T=a + 0.1), dict(kappa=1.0), dict(inlet_K=-0.1)):
         with pytest.raises(DimensionError):
             heat_release_design(m, **kw)
+
+
+def test_bad_loop_input_is_refused(variants):
+    m, d, tc = variants["3.2"]
+    with pytest.raises(DimensionError, match="levels"):
+        heat_release_transient(m, d, -3.0, levels=(1.0, 2.0, 3.0))
+    with pytest.raises(DimensionError, match="factors"):
+        simulate_heat_release(m, d, np.ones((5, 2)), 90, np.random.default_rng(0))
+    with pytest.raises(DimensionError, match="runs"):
+        heat_release_campaign(m, d, tc, 0, 90, np.random.default_rng(0))

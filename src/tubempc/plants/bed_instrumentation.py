@@ -35,6 +35,11 @@ cheap, where in the offset-free design the same noise drives the equilibrium-shi
 [M] is not estimated: the region's [M] interval is certified invariant under the twin's map
 (interval arithmetic) whenever T and u stay in theirs.  The loops on the twin and the rows of
 the case-3 table: :mod:`tubempc.plants.bed_instrumentation_loop`.
+
+References: the intervals are robust positively invariant sets of scalar maps (Blanchini &
+Miani, *Set-Theoretic Methods in Control*, 2008, ch. 4; Kolmanovsky & Gilbert 1998, Math.
+Probl. Eng. 4:317); the offset-free design it is compared with follows Pannocchia & Rawlings
+(2003, AIChE J. 49:426); the heat balance of the bed is Kunii & Levenspiel (1991, ch. 11).
 """
 
 from __future__ import annotations
@@ -351,9 +356,12 @@ def heat_release_transient(model: BedDesignModel, design: HeatReleaseDesign, sta
     whose x_M interval must be invariant (M-invariant margin).  InfeasibleDesignError when a
     step leaves every level or no hand-over happens within ``max_steps``.
     """
+    lv = np.atleast_2d(np.asarray(levels, dtype=float))
+    if lv.ndim != 2 or lv.shape[1] != 2 or np.any(lv <= 0) or not np.isfinite(start_T):
+        raise DimensionError(f"levels must be rows (T_half, u_half) > 0 and start_T finite; got "
+                             f"shape {np.shape(levels)}, start_T={start_T!r}")
     d, alpha = design, design.a - design.gain_T
-    regions = [(d.T_half, d.u_half)] + sorted(tuple(float(q) for q in row)
-                                              for row in np.atleast_2d(levels))
+    regions = [(d.T_half, d.u_half)] + sorted(tuple(float(q) for q in row) for row in lv)
     e = (-d.noise_K - CERTIFICATE_MARGIN, d.noise_K + CERTIFICATE_MARGIN)
     xi = (start_T - d.noise_K - CERTIFICATE_MARGIN, start_T + d.noise_K + CERTIFICATE_MARGIN)
     k_xi, bump = (d.kappa - d.a) / d.b, 2.0 * CERTIFICATE_MARGIN
