@@ -97,6 +97,19 @@ def test_twin_runs_hold_every_set(variants, name):
     assert camp.max_error_after.max() <= d.setpoint_bound and camp.min_margin.min() > 0.0
 
 
+def test_campaign_replays_through_the_scalar_loop(variants):
+    """The batched campaign (twin's batched RK4, vectorised law) and the scalar loop (the
+    twin's public step) give the same trajectories and flags for the same draws."""
+    m, d, tc = variants["3.1"]
+    camp = heat_release_campaign(m, d, tc, 8, 60, np.random.default_rng(9), record=True)
+    vT0, vT, vQ, w = camp.replay
+    for i in range(8):
+        run = simulate_heat_release(m, d, camp.factors[i], 60, np.random.default_rng(0),
+                                    transient=tc, replay=(vT0[i], vT[i], vQ[i], w[i]))
+        assert np.allclose(run.x, camp.x[i], atol=1e-9, rtol=0.0)
+        assert run.violations == camp.violations[i]
+
+
 def test_a_tampered_certificate_is_flagged(variants):
     """Control: the same loop checked against an e interval a third as wide fails."""
     m, d, tc = variants["3.2"]

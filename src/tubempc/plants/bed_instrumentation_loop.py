@@ -20,6 +20,7 @@ from tubempc.plants.bed_instrumentation import (
 )
 from tubempc.plants.fluidized_bed import DEFAULT_FLUIDIZED_BED, FluidizedBedPlant
 from tubempc.plants.fluidized_bed_lpv import BedDesignModel
+from tubempc.tolerances import CONTAINS_TOL
 
 __all__ = ["HeatReleaseRun", "simulate_heat_release", "CAMPAIGN_FAMILIES",
            "HeatReleaseCampaign", "heat_release_campaign", "ENGINEERED_VARIANTS",
@@ -51,13 +52,15 @@ class HeatReleaseRun:
 def simulate_heat_release(model: BedDesignModel, design: HeatReleaseDesign, factors: Any,
                           steps: int, rng: np.random.Generator, *,
                           transient: HeatReleaseTransient | None = None, start: Any = None,
-                          vertex_noise: bool = True) -> HeatReleaseRun:
+                          vertex_noise: bool = True, replay: Any = None) -> HeatReleaseRun:
     """Run the heat-release variant (estimator and law of the module notes) on the twin.
 
     ``factors``: (2,) constant or (steps + 1, 2) per-sample (k_p, dH) factors (any sequence in
     the box).  ``start``: the true deviation state (default: [M] at x_s, T at the transient's
     start, or 70 C); That_0 = y_T,0.  Noise and inlet at their vertices (``vertex_noise``) or
-    uniform.  Every certified set is checked at every sample.
+    uniform, or ``replay = (v_T0, v_T, v_Q, w)`` (the reading behind That_0, then (steps,)
+    sequences: a run of :func:`heat_release_campaign` replayed).  Every certified set is
+    checked at every sample.
     """
     f = np.asarray(factors, dtype=float)
     n = int(steps)
@@ -75,8 +78,14 @@ def simulate_heat_release(model: BedDesignModel, design: HeatReleaseDesign, fact
         return float(bound * (rng.choice([-1.0, 1.0]) if vertex_noise else rng.uniform(-1, 1)))
 
     u, w, vT, vQ = (np.empty(n) for _ in range(4))
+    if replay is not None:
+        vT0 = float(replay[0])
+        for dst, src in zip((vT, vQ, w), replay[1:], strict=True):
+            dst[:] = np.asarray(src, dtype=float).reshape(n)
+    else:
+        vT0 = draw(d.noise_K)
     held = np.ones(n + 1, dtype=bool)
-    That = float(x[0, 1] + draw(d.noise_K))
+    That = float(x[0, 1] + vT0)
     for k in range(n + 1):
         tr = transient is not None and k < transient.steps
         Ek, Xk = (transient.E[k], transient.Xi[k]) if tr else (d.e_set, d.xi_set)
@@ -87,12 +96,13 @@ def simulate_heat_release(model: BedDesignModel, design: HeatReleaseDesign, fact
         if k == n:
             break
         plant = FluidizedBedPlant(k_p_factor=f[k, 0], dH_factor=f[k, 1])
-        vT[k], vQ[k], w[k] = draw(d.noise_K), draw(d.power_noise_W), draw(d.inlet_K)
+        if replay is None:
+            vT[k], vQ[k], w[k] = draw(d.noise_K), draw(d.power_noise_W), draw(d.inlet_K)
         yT = x[k, 1] + vT[k]
         yQ = float(plant.heat_release(model.x_s[1] + x[k, 1], model.x_s[0] + x[k, 0])) + vQ[k]
         u[k] = d.u_of(That, yQ)
         if not tr:
-            held[k] &= d.u_range[0] - 1e-9 <= u[k] <= d.u_range[1] + 1e-9
+            held[k] &= d.u_range[0] - CONTAINS_TOL <= u[k] <= d.u_range[1] + CONTAINS_TOL
         x[k + 1] = plant.step(model.x_s + x[k], model.u_s + u[k], w[k], model.dt_s) - model.x_s
         That = d.a * That + d.b * u[k] + d.c * (yQ - d.Q_s) + d.gain_T * (yT - That)
     for arr in (x, u, w, vT, vQ, held):
@@ -113,7 +123,9 @@ class HeatReleaseCampaign:
 
     ``violations`` (runs,) failed claims per run (the sets of :func:`simulate_heat_release`),
     ``max_error_after`` (runs,) max |T - 70 C| from ``settle`` on, ``max_error`` over the run,
-    ``min_margin`` (runs,) smallest distance to the physical limits (K).
+    ``min_margin`` (runs,) smallest distance to the physical limits (K).  With ``record``:
+    ``factors`` (runs, steps + 1, 2), ``replay`` (v_T0 (runs,), v_T, v_Q, w (runs, steps)) and
+    ``x`` (runs, steps + 1, 2), for :func:`simulate_heat_release` to replay a run.
     """
 
     violations: np.ndarray
@@ -122,6 +134,9 @@ class HeatReleaseCampaign:
     min_margin: np.ndarray
     families: tuple[str, ...]
     settle: int
+    factors: np.ndarray | None = None
+    replay: tuple | None = None
+    x: np.ndarray | None = None
 
 
 def _factor_paths(lo: float, hi: float, fam: np.ndarray, n: int,
@@ -142,7 +157,8 @@ def _factor_paths(lo: float, hi: float, fam: np.ndarray, n: int,
 
 def heat_release_campaign(model: BedDesignModel, design: HeatReleaseDesign,
                           transient: HeatReleaseTransient, runs: int, steps: int,
-                          rng: np.random.Generator, *, settle: int = 30) -> HeatReleaseCampaign:
+                          rng: np.random.Generator, *, settle: int = 30,
+                          record: bool = False) -> HeatReleaseCampaign:
     """``runs`` loops from the transient's start at once (the twin's batched RK4, the same
     integrator as :meth:`FluidizedBedPlant.step`), each factor of the model's box moving per
     :data:`CAMPAIGN_FAMILIES` (a degenerate box side stays put); every certified set is
@@ -163,7 +179,10 @@ def heat_release_campaign(model: BedDesignModel, design: HeatReleaseDesign,
     p = DEFAULT_FLUIDIZED_BED
     q1 = FluidizedBedPlant(p)
     x = np.tile([0.0, transient.start_T], (R, 1))
-    That = x[:, 1] + draw(d.noise_K)
+    vT0 = draw(d.noise_K)
+    That = x[:, 1] + vT0
+    rec = [np.empty((R, n)) for _ in range(3)] if record else None
+    xs = np.empty((R, n + 1, 2)) if record else None
     viol = np.zeros(R, dtype=int)
     err = np.zeros((R, n + 1))
     margin = np.full(R, np.inf)
@@ -175,15 +194,19 @@ def heat_release_campaign(model: BedDesignModel, design: HeatReleaseDesign,
         ok = ((Ek[0] <= e) & (e <= Ek[1]) & (Xk[0] <= That) & (That <= Xk[1])
               & (np.abs(x[:, 1]) <= Tk) & (d.M_range[0] <= x[:, 0]) & (x[:, 0] <= d.M_range[1]))
         err[:, k] = np.abs(x[:, 1])
+        if xs is not None:
+            xs[:, k] = x
         T = x[:, 1] + model.x_s[1]
         margin = np.minimum.reduce([margin, p.bed_safe_limit_K - T, T - p.ambient_K])
         if k < n:
             vT, vQ, w = draw(d.noise_K), draw(d.power_noise_W), draw(d.inlet_K)
+            if rec is not None:
+                rec[0][:, k], rec[1][:, k], rec[2][:, k] = vT, vQ, w
             yT = x[:, 1] + vT
             Q = fk[:, k] * fh[:, k] * q1.heat_release(T, x[:, 0] + model.x_s[0]) + vQ
             u = ((d.kappa - d.a) * That - d.c * (Q - d.Q_s)) / d.b
             if not tr:
-                ok &= (d.u_range[0] - 1e-9 <= u) & (u <= d.u_range[1] + 1e-9)
+                ok &= (d.u_range[0] - CONTAINS_TOL <= u) & (u <= d.u_range[1] + CONTAINS_TOL)
             t_in = model.u_s + u + w
             margin = np.minimum.reduce([margin, p.inlet_max_K - t_in, t_in - p.ambient_K])
             x = _rk4_batch(p, fk[:, k], fh[:, k], x + model.x_s, t_in, model.dt_s) - model.x_s
@@ -192,7 +215,9 @@ def heat_release_campaign(model: BedDesignModel, design: HeatReleaseDesign,
     return HeatReleaseCampaign(violations=viol, max_error_after=err[:, settle:].max(axis=1),
                                max_error=err.max(axis=1), min_margin=margin,
                                families=tuple(CAMPAIGN_FAMILIES[i] for i in fam),
-                               settle=int(settle))
+                               settle=int(settle),
+                               factors=None if not record else np.stack([fk, fh], axis=-1),
+                               replay=None if rec is None else (vT0, *rec), x=xs)
 
 
 #: The certified heat-release variants (docs/cases.md, "+-2 % cases"): name -> (case label of
