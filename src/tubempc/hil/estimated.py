@@ -97,7 +97,7 @@ def run_hil_estimated(case: str = "case-3.2", target: str = "cortex-m4",
     from tubempc.hil.link import Emulator, Link
     from tubempc.hil.protocol import Layout
     from tubempc.plants.bed_offset_free import equilibrium_defect
-    from tubempc.plants.bed_offset_free_loop import simulate_offset_free
+    from tubempc.plants.bed_offset_free_loop import OffsetFreeRun, simulate_offset_free
     from tubempc.plants.fluidized_bed import FluidizedBedPlant
 
     name = case.removeprefix("case-")
@@ -118,11 +118,11 @@ def run_hil_estimated(case: str = "case-3.2", target: str = "cortex-m4",
     outdir = Path(out)
     outdir.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(case_3.SEED + 1)
+    _, d_of = equilibrium_defect(m)
     per, series, elfs = [], [], {}
     for i in idx:
         label, factors, inlet, noise = specs[i]
         st, tc, note, cert = variant_design(m, st0, tc0, inlet, noise)
-        _, d_of = equilibrium_defect(m)
         x0, zhat0 = estimated_start(st, tc)
         w = inlet * np.where(rng.random(steps) < 0.5, -1.0, 1.0)
         v = noise * np.where(rng.random(steps) < 0.5, -1.0, 1.0)
@@ -167,7 +167,7 @@ def run_hil_estimated(case: str = "case-3.2", target: str = "cortex-m4",
                     if steps > case_3.SETTLE_STEPS else None,
                     "instructions_per_step_max": float(max(ins)),
                     "statuses": sorted(set(statuses))})
-        run = ref.__class__(x=x_a, u=u_a, w=w, v=v, d=d, held=ref.held, dhat=z_a[:, 2])
+        run = OffsetFreeRun(x=x_a, u=u_a, w=w, v=v, d=d, held=ref.held, dhat=z_a[:, 2])
         series.append((label + ("" if cert else " (not certified)"), estimated_series(m, run)))
     certified = [r for r in per if r["certified"]]
     summary = {"case": case, "parameter_information": "estimated", "target": target,
