@@ -37,7 +37,7 @@ import numpy as np
 
 from tubempc.errors import DimensionError
 from tubempc.plants.fluidized_bed import DEFAULT_FLUIDIZED_BED, _rk4_batch
-from tubempc.tolerances import CONTAINS_TOL
+from tubempc.tolerances import CONTAINS_TOL, SIM_FLAG_TOL
 
 __all__ = ["ESTIMATED_CASES", "FAMILIES", "FLAGS", "EstimatedCampaign", "load_estimated",
            "d_of_theta_batch", "sample_scenarios", "simulate_estimated_batch",
@@ -188,7 +188,9 @@ def sample_scenarios(ec: EstimatedCampaign, runs: int, steps: int, rng: np.rando
         n = int(sine.sum())
         amp = rng.uniform(0.0, 0.5 * (hi - lo), n)
         centre = rng.uniform(lo + amp, hi - amp)
-        omega = np.minimum(rng.uniform(0.02, 0.3, n), rate / np.maximum(amp, 1e-12))
+        # |d f / dk| <= amp omega <= rate (amp = 0: a constant, any omega)
+        omega = np.minimum(rng.uniform(0.02, 0.3, n),
+                           np.divide(rate, amp, out=np.full(n, np.inf), where=amp > 0))
         phase = rng.uniform(0.0, 2 * np.pi, n)
         k = np.arange(S + 1)
         path[sine] = centre[:, None] + amp[:, None] * np.sin(omega[:, None] * k + phase[:, None])
@@ -241,11 +243,12 @@ def simulate_estimated_batch(ec: EstimatedCampaign, scen: dict[str, np.ndarray],
     Ba, L, K, a, b = np.r_[Bb[:, 0], 0.0], st.L[:, 0], st.K[0], st.a, st.b
     d = d_of_theta_batch(m, st.E, factors[..., 0], factors[..., 1])
     box_lo, box_hi = m.box.lower, m.box.upper
-    outside = (np.any(factors < box_lo - 1e-12, axis=(1, 2))
-               | np.any(factors > box_hi + 1e-12, axis=(1, 2))
+    # the scenario's own assumptions, with the simulator's admissibility slack
+    outside = (np.any(factors < box_lo - SIM_FLAG_TOL, axis=(1, 2))
+               | np.any(factors > box_hi + SIM_FLAG_TOL, axis=(1, 2))
                | np.any(np.abs(np.diff(d, axis=1)) > st.drift_K, axis=1)
-               | np.any(np.abs(w) > st.inlet_K + 1e-12, axis=1)
-               | np.any(np.abs(v) > st.noise_K + 1e-12, axis=1))
+               | np.any(np.abs(w) > st.inlet_K + SIM_FLAG_TOL, axis=1)
+               | np.any(np.abs(v) > st.noise_K + SIM_FLAG_TOL, axis=1))
     x, zhat = scen["x0"].astype(float).copy(), scen["zhat0"].astype(float).copy()
     worst = np.full((R, len(FLAGS)), np.inf)
     viol = np.zeros((R, len(FLAGS)), dtype=np.int64)
