@@ -1,6 +1,7 @@
 """Embedded benchmark of the generated firmware (issue 7): sizes, per-step counts, host times.
 
     .venv/bin/python benchmarks/embedded.py [DESIGN.json ...] [--steps 200] [--out DIR]
+        [--layout regions domain lattice]
 
 For every design given (default: every ``out/*/design.json`` found, e.g. case 1.1, the CSTR
 and the fluidized bed once their designs are saved) it exports float32 firmware, builds and runs
@@ -139,7 +140,8 @@ def _measure_layout(design: Design, out: Path, sc, layout: str):
     return res, host_run, reports
 
 
-def bench(path: Path, out: Path, steps: int) -> None:
+def bench(path: Path, out: Path, steps: int,
+          layouts: tuple[str, ...] = ("regions", "domain", "lattice")) -> None:
     design = Design.load(path)
     name = path.parent.name or path.stem
     if design.kind != "offline-tube":
@@ -147,8 +149,12 @@ def bench(path: Path, out: Path, steps: int) -> None:
         return
     sc = default_scenario(design, steps=steps)
     host_ns = float("nan")
-    for layout in ("regions", "domain"):
-        res, host_run, reports = _measure_layout(design, out / name / layout, sc, layout)
+    for layout in layouts:
+        try:
+            res, host_run, reports = _measure_layout(design, out / name / layout, sc, layout)
+        except CodegenError as exc:  # e.g. "lattice" needs one input and a continuous law
+            print(f"\n== {path} [layout {layout}]: not exported ({exc})")
+            continue
         if layout == "regions":  # the ratio below is against the default layout
             host_ns = reports[0].per_step_median or float("nan")
         t = res.tables
@@ -187,6 +193,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("designs", nargs="*", type=Path, help="design.json files")
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--out", type=Path, default=Path("out/benchmarks/embedded"))
+    p.add_argument("--layout", nargs="+", default=["regions", "domain", "lattice"],
+                   choices=["regions", "domain", "lattice"], help="table layouts to measure")
     args = p.parse_args(argv)
     designs = args.designs or sorted(Path("out").glob("*/design.json"))
     print("designs available:", ", ".join(str(d) for d in designs) or "none")
@@ -194,7 +202,7 @@ def main(argv: list[str] | None = None) -> int:
         print("no design.json found: save one (e.g. `tubempc reproduce case-1.1`) or pass paths")
         return 1
     for path in designs:
-        bench(path, args.out, args.steps)
+        bench(path, args.out, args.steps, tuple(args.layout))
     return 0
 
 

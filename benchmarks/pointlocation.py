@@ -1,7 +1,7 @@
 """Point location + law evaluation of generated C on the host, on the 4- and 6-state laws.
 
     .venv/bin/python benchmarks/pointlocation.py [--only "N=3"] [--layout regions lattice]
-        [--box 6000] [--inside 3000] [--boundary 1000] [--rounds 20]
+        [--box 6000] [--inside 3000] [--boundary 1000] [--rounds 20] [--leaf K]
 
 For each problem of issue 15 (``tests/mpqp/_problems.py::two_mass`` at horizons 3, 4, 6 and
 the 6-state chain at horizon 2) the mpQP is solved, its law of ``u_0`` is exported with the
@@ -16,7 +16,9 @@ Python's ``evaluate`` (status and |du|) and against a direct QP (daqp on the ori
 printed), false positives (C feasible, QP infeasible), max |u_C - u_QP|. In the same run: daqp's
 C solver on the same QP (``daqp_quadprog`` through ctypes, as benchmarks/embedded.py; the ctypes
 overhead of a no-op call is printed beside it) and Python's ``evaluate`` per point. Table bytes
-(float64 and float32) are :meth:`CompactTables.flash_bytes` with 16-bit indices.
+(float64 and float32) are :meth:`CompactTables.flash_bytes` with 16-bit indices. ``--leaf K``
+rebuilds the tree with leaves of at most K regions before the export (a larger, faster tree
+for the firmware; Python's evaluate then uses it too).
 """
 
 from __future__ import annotations
@@ -39,6 +41,8 @@ from tubempc.codegen import export_c  # noqa: E402
 from tubempc.codegen.compact import compact_tables, domain_inputs  # noqa: E402
 from tubempc.codegen.emit import LoopScenario  # noqa: E402
 from tubempc.codegen.tables import firmware_tables, law_design  # noqa: E402
+from tubempc.mpqp import PWASolution  # noqa: E402
+from tubempc.mpqp.tree import build_tree  # noqa: E402
 
 PROBLEMS = [("two-mass (4 states) N=3", lambda: two_mass(3)),
             ("two-mass (4 states) N=4", lambda: two_mass(4)),
@@ -145,6 +149,14 @@ def bench(name: str, make, layouts: list[str], args) -> None:
     sol = prob.solve()
     t_solve = time.perf_counter() - t0
     law = sol.restrict(prob.rows_u0)
+    if args.leaf:  # the firmware's tree grown further than the Python one (more flash)
+        R = law.regions
+        t0 = time.perf_counter()
+        tree = build_tree([r.H for r in R], [r.h for r in R], [r.vertices for r in R],
+                          law.region_tolerance, leaf=args.leaf)
+        print(f"  tree rebuilt with leaf size {args.leaf} in {time.perf_counter() - t0:.1f} s")
+        sol = PWASolution(prob, sol.regions, tree, sol.rows, sol.stats)
+        law = sol.restrict(prob.rows_u0)
     rng = np.random.default_rng(0)
     X = _points(law, prob, args.box, args.inside, args.boundary, rng)
     nb = X.shape[0] - args.box - args.inside
@@ -206,6 +218,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--inside", type=int, default=3000)
     ap.add_argument("--boundary", type=int, default=1000)
     ap.add_argument("--rounds", type=int, default=20)
+    ap.add_argument("--leaf", type=int, default=0,
+                    help="rebuild the tree with this leaf size (default: the solver's tree)")
     args = ap.parse_args(argv)
     for name, make in PROBLEMS:
         if args.only and not any(o in name for o in args.only):

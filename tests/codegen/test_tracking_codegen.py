@@ -5,7 +5,7 @@ Two designs: case 1.1 tracking (reference on x1 over [-30, 3], 5 stages, ~1450 r
 and a design that is not in the repository: a damped oscillator with an uncertain coupling
 entry and ONE measured output (the tracked output is y), 3 stages. Case 1.1 fits the
 ATmega328P only in layout "lattice" (its size, simavr run and Python replay are tested; layout
-"domain" needs ~69.6 KB); the other simavr runs use a third, smaller design not in the
+"domain" needs ~53 KB); the other simavr runs use a third, smaller design not in the
 repository (:func:`small_tracking`). The host build is called through
 ctypes; the embedded runs skip, naming `make toolchains`, where a toolchain is missing.
 
@@ -366,9 +366,9 @@ def _avr_object_sizes(outdir):
 @pytest.mark.embedded
 def test_case_1_1_tracking_fits_the_atmega328p_in_layout_lattice(case11, tmp_path):
     """Case 1.1 tracking (1,450 regions in (xhat, r), 5 stages) in layout "lattice"
-    (tubempc.codegen.lattice): under the ATmega328P's 32 KB; the layout "domain" did not fit
-    (69.6 KB, measured and printed beside it). The simavr loop is bit-identical to the host
-    build and replayed through the Python controller."""
+    (tubempc.codegen.lattice): under the ATmega328P's 32 KB; the layout "domain" does not fit
+    (53.0 KB, 69.6 KB with the old law tree; measured and printed beside it). The simavr
+    loop is bit-identical to the host build and replayed through the Python controller."""
     needs("avr")
     needs("host")
     sc = default_scenario(case11, steps=60)

@@ -1,7 +1,8 @@
 """C99 point location of layout ``"lattice"`` (:mod:`tubempc.codegen.lattice`).
 
 ``tmpc_locate`` checks the stage's convex domain with the shared hyperplanes (as layout
-"domain"), evaluates the stage's distinct laws once into a work array, then takes the max over
+"domain"), evaluates each of the stage's distinct laws on its first use (work array and a
+bit map of the laws evaluated), reads the bit sets a byte at a time, and takes the max over
 the terms of the min over each term's bit set of laws (Tarela and Martínez 1999; Wen, Ma and
 Ydstie 2009), leaving a term as soon as its running minimum is not above the best maximum so
 far (it cannot win). It returns the (global) law attaining the max; ``tmpc_law`` evaluates that
@@ -14,13 +15,26 @@ __all__ = ["LOCATE_LATTICE_C"]
 
 LOCATE_LATTICE_C = r"""/* Layout "lattice" (tubempc.codegen.lattice):
  * u = max_t min_{j in S_t} l_j(x) over the stage's distinct laws l_j, inside its domain. */
+static tmpc_real tmpc_lat_law(tmpc_index g, const tmpc_real xhat[TMPC_NP])
+{
+    /* the arithmetic of tmpc_law: sum_k F_k x_k in order, then + f */
+    tmpc_real s = (tmpc_real)0;
+    unsigned k;
+    for (k = 0; k < TMPC_NP; ++k) {
+        s += TMPC_RD_REAL(&tmpc_tab_law_F[(tmpc_uoff)g * TMPC_NP + k]) * xhat[k];
+    }
+    return s + TMPC_RD_REAL(&tmpc_tab_law_f[g]);
+}
+
 int tmpc_locate(unsigned stage, const tmpc_real xhat[TMPC_NP])
 {
     tmpc_real val[TMPC_LAT_MAX_LAWS];
+    uint8_t have[(TMPC_LAT_MAX_LAWS + 7) / 8];
     tmpc_real s, c, best = (tmpc_real)0, m = (tmpc_real)0;
-    tmpc_index q, qend, l0, g;
+    tmpc_index q, qend, l0;
     tmpc_uoff t, t0, t1, boff;
-    unsigned nl, w, j, k;
+    unsigned nl, w, jb, j;
+    uint8_t byte;
     int best_j = -1, m_j, pruned;
     if (xhat == 0 || stage < 1u || stage > (unsigned)TMPC_NSTAGES) {
         return -2;
@@ -36,23 +50,27 @@ int tmpc_locate(unsigned stage, const tmpc_real xhat[TMPC_NP])
     }
     l0 = TMPC_RD_IDX(&tmpc_tab_lat_law_start[stage - 1u]);
     nl = (unsigned)(TMPC_RD_IDX(&tmpc_tab_lat_law_start[stage]) - l0);
-    for (j = 0; j < nl; ++j) { /* the arithmetic of tmpc_law: sum_k F_k x_k, then + f */
-        g = TMPC_RD_IDX(&tmpc_tab_lat_law[l0 + (tmpc_index)j]);
-        s = (tmpc_real)0;
-        for (k = 0; k < TMPC_NP; ++k) {
-            s += TMPC_RD_REAL(&tmpc_tab_law_F[(tmpc_uoff)g * TMPC_NP + k]) * xhat[k];
-        }
-        val[j] = s + TMPC_RD_REAL(&tmpc_tab_law_f[g]);
-    }
     w = (nl + 7u) >> 3;
+    for (jb = 0; jb < w; ++jb) {
+        have[jb] = 0u; /* laws are evaluated on first use only */
+    }
     t0 = (tmpc_uoff)TMPC_RD_IDX(&tmpc_tab_lat_term_start[stage - 1u]);
     t1 = (tmpc_uoff)TMPC_RD_IDX(&tmpc_tab_lat_term_start[stage]);
     boff = (tmpc_uoff)TMPC_RD_IDX(&tmpc_tab_lat_bits_start[stage - 1u]);
     for (t = t0; t < t1; ++t, boff += w) {
         m_j = -1;
         pruned = 0;
-        for (j = 0; j < nl && !pruned; ++j) {
-            if (TMPC_RD_BYTE(&tmpc_tab_lat_bits[boff + (j >> 3)]) & (1u << (j & 7u))) {
+        for (jb = 0; jb < w && !pruned; ++jb) {
+            byte = TMPC_RD_BYTE(&tmpc_tab_lat_bits[boff + jb]);
+            for (j = jb << 3; byte != 0u && !pruned; ++j, byte = (uint8_t)(byte >> 1)) {
+                if (!(byte & 1u)) {
+                    continue;
+                }
+                if (!(have[j >> 3] & (1u << (j & 7u)))) {
+                    val[j] = tmpc_lat_law(TMPC_RD_IDX(&tmpc_tab_lat_law[l0 + (tmpc_index)j]),
+                                          xhat);
+                    have[j >> 3] = (uint8_t)(have[j >> 3] | (1u << (j & 7u)));
+                }
                 if (m_j < 0 || val[j] < m) {
                     m = val[j];
                     m_j = (int)j;
