@@ -22,6 +22,7 @@ from tubempc.plants.bed_instrumentation_loop import (
     engineered_variants,
     heat_release_campaign,
     simulate_heat_release,
+    variant_campaign,
 )
 from tubempc.plants.bed_offset_free import stationary_offset_free
 from tubempc.systems.parameters import ParameterBox
@@ -117,6 +118,15 @@ def test_a_tampered_certificate_is_flagged(variants):
     run = simulate_heat_release(m, small, np.array([1.0, 1.2]), 90, np.random.default_rng(2),
                                 transient=None, start=(0.0, 0.0))
     assert run.violations > 0
+
+
+def test_variant_campaign_in_chunks(variants):
+    res = variant_campaign(runs=900, chunk=400, variants={"3.1-inlet": variants["3.1-inlet"]})
+    r = res["3.1-inlet"]
+    assert r["runs"] == 900 and r["violations"] == 0
+    assert 0.0 < r["max_error_after_K"] <= r["bound_after_K"] < 2.5
+    with pytest.raises(DimensionError):
+        variant_campaign(runs=0, variants=variants)
 
 
 def test_engineered_rows(variants):

@@ -24,7 +24,7 @@ from tubempc.tolerances import CONTAINS_TOL
 
 __all__ = ["HeatReleaseRun", "simulate_heat_release", "CAMPAIGN_FAMILIES",
            "HeatReleaseCampaign", "heat_release_campaign", "ENGINEERED_VARIANTS",
-           "engineered_variants", "engineered_variant_rows"]
+           "engineered_variants", "engineered_variant_rows", "variant_campaign"]
 
 
 @dataclass(frozen=True)
@@ -292,3 +292,30 @@ def engineered_variant_rows(runs: int = 300, seed: int = 20260314, steps: int = 
                                int(c.violations.sum()), True, float(c.max_error.max()),
                                "heat release measured"))
     return rows
+
+
+def variant_campaign(names: Any = None, runs: int = 100_000, seed: int = 20261218,
+                     steps: int = 90, settle: int = 30, chunk: int = 2000,
+                     variants: Any = None) -> dict[str, dict]:
+    """Campaigns of ``runs`` loops per certified variant, in chunks of ``chunk`` runs:
+    name -> {runs, violations, max_error_after_K, bound_after_K, min_physical_margin_K}.
+    (10^5 runs per variant take about a minute each on this machine.)"""
+    if runs < 1 or chunk < 1:
+        raise DimensionError(f"runs and chunk must be >= 1; got {runs!r}, {chunk!r}")
+    out = {}
+    for name, (m, d, tc) in (engineered_variants(names) if variants is None
+                             else variants).items():
+        rng = np.random.default_rng(seed)
+        done, viol, err, margin = 0, 0, 0.0, np.inf
+        while done < runs:
+            c = heat_release_campaign(m, d, tc, min(chunk, runs - done), steps, rng,
+                                      settle=settle)
+            done += len(c.violations)
+            viol += int(c.violations.sum())
+            err = max(err, float(c.max_error_after.max()))
+            margin = min(margin, float(c.min_margin.min()))
+        out[name] = {"runs": done, "violations": viol, "max_error_after_K": err,
+                     "bound_after_K": max(tc.T_bound(k, d.setpoint_bound)
+                                          for k in range(settle, steps + 1)),
+                     "min_physical_margin_K": margin}
+    return out
