@@ -61,9 +61,26 @@ def _plant_3() -> Any:
                            inlet_K=float(designs.CASE_3["inlet_K"]))
 
 
-#: case name -> function(controller) -> Design.
+def _case_3_transition(controller: str) -> Any:
+    from tubempc.cases.designs_transition import transition_design
+
+    _no_baseline("case-3-transition", controller)
+    return transition_design()
+
+
+def _plant_3_transition() -> Any:
+    from tubempc.cases.designs_transition import TRANSITION, transition_model
+    from tubempc.sim.campaign.case_plants import BedPlantFactory
+
+    # the twin with the 70-C feedforward, as case 3; the transition's own (enlarged) model box
+    return BedPlantFactory(bed_model=transition_model(), inlet_K=float(TRANSITION["inlet_K"]))
+
+
+#: case name -> function(controller) -> Design (case-3-transition: a tracking design, so its
+#: campaign draws random reference steps: the bed's grade transitions in the range).
 CASES: dict[str, Callable[[str], Any]] = {"case-1.1": _case_1_1, "case-1.2": _case_1_2,
-                                          "case-3": _case_3}
+                                          "case-3": _case_3,
+                                          "case-3-transition": _case_3_transition}
 
 #: Cases whose controller is not a Design and that run a campaign of their own, in-process
 #: and vectorised (case name -> module with ``run_cli(args)``): the bed's offset-free
@@ -76,7 +93,8 @@ SEPARATE_CAMPAIGNS: dict[str, str] = {
 #: the case's true plant, for the cases whose truth is not the design's LPV model. A factory
 #: ``f`` gives ``f(batch_model)`` (a plant with step_batch/output_batch) and ``f.sampler(s)``
 #: (the family sampler ``s`` made consistent with that plant).
-PLANTS: dict[str, Callable[[], Any]] = {"case-1.2": _plant_1_2, "case-3": _plant_3}
+PLANTS: dict[str, Callable[[], Any]] = {"case-1.2": _plant_1_2, "case-3": _plant_3,
+                                         "case-3-transition": _plant_3_transition}
 
 
 def case_design(case: str, controller: str = "proposed") -> Any:
