@@ -101,18 +101,28 @@ def _scale(V: np.ndarray, F: np.ndarray, f: np.ndarray) -> np.ndarray:
 def _stage_terms(V: list[np.ndarray], own: np.ndarray, F: np.ndarray, f: np.ndarray
                  ) -> list[np.ndarray]:
     """Irredundant terms (local law indices) of one stage: the sets I_i, decided at the
-    vertices with the tolerance (which only adds laws), equal sets once, supersets dropped."""
-    sets: set[frozenset[int]] = set()
+    vertices with the tolerance (which only adds laws), equal sets once, supersets dropped.
+
+    Ordered by the size of the regions each term serves (the sum of their vertex boxes'
+    volumes, largest first): the firmware leaves a term once its running minimum is not above
+    the best so far, so the term that wins at most points should come first."""
+    region_sets: list[frozenset[int]] = []
     for Vr, j in zip(V, own, strict=True):
         Lv = Vr @ F.T + f  # (vertices, laws)
         T = _scale(Vr, F, f)
         tol = CODEGEN_LATTICE_TOL * np.maximum(1.0, np.maximum(T, T[:, [j]]))
-        sets.add(frozenset(np.flatnonzero(np.all(Lv - Lv[:, [j]] >= -tol, axis=0)).tolist()))
+        region_sets.append(
+            frozenset(np.flatnonzero(np.all(Lv - Lv[:, [j]] >= -tol, axis=0)).tolist()))
     keep: list[frozenset[int]] = []
-    for S in sorted(sets, key=lambda s: (len(s), sorted(s))):
+    for S in sorted(set(region_sets), key=lambda s: (len(s), sorted(s))):
         if not any(K <= S for K in keep):
             keep.append(S)
-    return [np.array(sorted(S), dtype=np.int64) for S in keep]
+    weight = np.zeros(len(keep))
+    for Vr, S in zip(V, region_sets, strict=True):
+        k = next(i for i, K in enumerate(keep) if K <= S)  # the term that gives l_i on P_i
+        weight[k] += float(np.prod(np.ptp(Vr, axis=0)))
+    order = sorted(range(len(keep)), key=lambda i: (-weight[i], len(keep[i]), sorted(keep[i])))
+    return [np.array(sorted(keep[i]), dtype=np.int64) for i in order]
 
 
 def _certify(V: list[np.ndarray], H: list[np.ndarray], h: list[np.ndarray], own: np.ndarray,
