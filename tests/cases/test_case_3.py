@@ -178,7 +178,19 @@ def test_reproduce_writes_figures_table_and_design(tmp_path):
     # the +-2 % noise has no estimated design: run anyway, reported outside its certificate
     loud = [r for r in est if r["case"] == "3.3" and "2 %" in r["scenario"]]
     assert loud and "not certified" in loud[0]["scenario"] and int(loud[0]["violations"]) > 0
-    assert all(r["parameter_information"] == "measured" for r in rows if r not in est)
+    # the +-2 % noise cases certified with the heater-power meter (issue 14 item 2): every
+    # variant present, certified, 0 violations on the twin, the error within the row's bound
+    heat = [r for r in rows if r["parameter_information"] == "heat release measured"]
+    assert len(heat) == 5 and {r["case"] for r in heat} == {"3.3 with 3.1", "3.3 with 3.2",
+                                                              "3.3 with 3.1+3.2",
+                                                              "3.3+3.4 with 3.1",
+                                                              "3.3+3.4 with 3.2"}
+    for r in heat:
+        assert "certified" in r["scenario"] and "not certified" not in r["scenario"], r
+        row_bound = float(r["scenario"].split("bound ")[1].split(" K")[0])
+        assert int(r["violations"]) == 0 and float(r["max_abs_setpoint_error_K"]) <= row_bound
+    assert all(r["parameter_information"] == "measured" for r in rows
+               if r not in est and r not in heat)
     # the +-2 % noise run is outside the certified V and is reported, violations and all
     noisy = [r for r in rows if "2 %" in r["scenario"] and r["case"] == "3.3"]
     assert noisy and "not certified" in noisy[0]["scenario"]

@@ -432,6 +432,11 @@ def reproduce(out_dir: str | Path, progress: Callable[..., None] | None = None
     figures, figure_rows = estimated_figures(out, estimated, SEED + 1)
     written.update(figures)
     rows += figure_rows
+    # the +-2 % cases with the instrumentation change that certifies them (a heater-power
+    # meter; docs/theory.md "The +-2 % noise cases: instrumentation"): 300 twin runs each
+    from tubempc.plants.bed_instrumentation_loop import engineered_variant_rows
+
+    rows += engineered_variant_rows(seed=SEED + 2)
     _write_table(out, rows, bound)
     written["table-case-3.csv"] = out / "table-case-3.csv"
     written["table-case-3.md"] = out / "table-case-3.md"
