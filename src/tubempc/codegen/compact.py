@@ -195,22 +195,37 @@ def compact_tables(t: FirmwareTables, precision: str, layout: str = "regions",
                    vertices: list[np.ndarray] | None = None) -> CompactTables:
     """Share hyperplanes and compose the input laws (see the module docstring).
 
-    ``layout="domain"`` needs ``domains``: per stage the H-representation (A, b), unit rows,
-    of the stage law's domain, and ``vertices``: every region's vertices in global order (see
-    :func:`domain_inputs`).
+    Parameters
+    ----------
+    t:
+        The firmware tables of the design.
+    precision:
+        ``"float32"`` or ``"float64"``.
+    layout:
+        ``"regions"``, ``"domain"`` or ``"lattice"``.
+    domains:
+        With ``layout="domain"`` or ``"lattice"``: per stage the H-representation (A, b),
+        unit rows, of the stage law's domain.
+    vertices:
+        With ``layout="domain"`` or ``"lattice"``: every region's vertices in global order
+        (see :func:`domain_inputs`).
+
+    Returns
+    -------
+    CompactTables
+
+    Raises
+    ------
+    CodegenError
+        On an unknown layout, or ``domains``/``vertices`` missing or of the wrong length.
     """
-    if layout == "domain":
+    if layout in ("domain", "lattice"):
         if domains is None or len(domains) != t.n_stages or vertices is None \
                 or len(vertices) != t.n_regions:
-            raise CodegenError("layout 'domain' needs one domain polytope per stage and the "
+            raise CodegenError(f"layout {layout!r} needs one domain polytope per stage and the "
                                "vertices of every region")
-        return _compact_domain(t, precision, domains, vertices)
-    if layout == "lattice":
-        if domains is None or len(domains) != t.n_stages or vertices is None \
-                or len(vertices) != t.n_regions:
-            raise CodegenError("layout 'lattice' needs one domain polytope per stage and the "
-                               "vertices of every region")
-        return _compact_lattice(t, precision, domains, vertices)
+        compact_with_domains = _compact_domain if layout == "domain" else _compact_lattice
+        return compact_with_domains(t, precision, domains, vertices)
     if layout != "regions":
         raise CodegenError(f"layout must be 'regions', 'domain' or 'lattice'; got {layout!r}")
     N = np.vstack([t.node_normals, t.row_H])
