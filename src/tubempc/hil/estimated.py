@@ -15,7 +15,6 @@ uncertified ones (+-2 % noise, the +-2 % inlet's transient) are reported apart.
 
 from __future__ import annotations
 
-import subprocess
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +22,7 @@ import numpy as np
 
 from tubempc._json import write_json
 from tubempc.codegen.build import QEMU_TICKS_PER_INSTRUCTION
-from tubempc.errors import CodegenError, DimensionError
+from tubempc.errors import DimensionError
 from tubempc.tolerances import HIL_TRAJECTORY_TOL
 
 __all__ = ["build_estimated_firmware", "run_hil_estimated"]
@@ -37,12 +36,9 @@ def build_estimated_firmware(model: Any, st: Any, outdir: str | Path) -> Path:
     from tubempc.codegen import _c_platform as plat
     from tubempc.codegen._c_estimated import estimated_sources
     from tubempc.codegen._c_uart import HIL_MAIN_C
-    from tubempc.hil.link import _LD, _M4, _STRICT, missing_tools
+    from tubempc.hil.link import cortex_m4_build_steps, require_build_tools, run_build_steps
 
-    missing = missing_tools("cortex-m4")
-    if missing:
-        raise CodegenError(f"cannot build the HIL firmware: missing {', '.join(missing)} "
-                           "(install them with `make toolchains`)")
+    require_build_tools("cortex-m4")
     out = Path(outdir).resolve()
     out.mkdir(parents=True, exist_ok=True)
     files = dict(estimated_sources(model, st, precision="float32"), **{
@@ -52,18 +48,7 @@ def build_estimated_firmware(model: Any, st: Any, outdir: str | Path) -> Path:
         (out / name).write_text(text)
     bdir = out / "build" / "hil"
     bdir.mkdir(parents=True, exist_ok=True)
-    cc = "arm-none-eabi-gcc"
-    steps = [[cc, *_M4, "-std=c99", "-Wall", "-Os", "-c", "-o", str(bdir / "platform.o"),
-              "platform_cortexm.c"],
-             [cc, *_M4, *_STRICT, "-Os", "-ffunction-sections", "-fdata-sections", *_LD,
-              "-o", str(bdir / "hil.elf"), "tubempc.c", "tubempc_data.c", "hil_main.c",
-              str(bdir / "platform.o")]]
-    for cmd in steps:
-        proc = subprocess.run(cmd, cwd=out, capture_output=True, text=True, check=False,
-                              timeout=300)
-        if proc.returncode != 0:
-            raise CodegenError(f"HIL firmware build failed in {out} (exit {proc.returncode}):"
-                               f"\n{' '.join(cmd)}\n{(proc.stdout + proc.stderr)[-3000:]}")
+    run_build_steps(cortex_m4_build_steps(bdir), out)
     return bdir / "hil.elf"
 
 

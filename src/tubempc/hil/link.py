@@ -59,6 +59,71 @@ def missing_tools(target: str = "cortex-m4") -> list[str]:
     return missing
 
 
+def require_build_tools(target: str) -> None:
+    """Raise unless the HIL ``target``'s programs are all found.
+
+    Parameters
+    ----------
+    target:
+        A key of :data:`TOOLS`.
+
+    Raises
+    ------
+    CodegenError
+        A tool is missing (the message names them and ``make toolchains``).
+    """
+    missing = missing_tools(target)
+    if missing:
+        raise CodegenError(f"cannot build the HIL firmware: missing {', '.join(missing)} "
+                           "(install them with `make toolchains`)")
+
+
+def cortex_m4_build_steps(bdir: Path) -> list[list[str]]:
+    """The compiler calls of a Cortex-M4F HIL image, run in the source folder: the platform
+    file (-Wall), then ``tubempc.c``, ``tubempc_data.c`` and ``hil_main.c`` with the strict
+    C99 flags, linked into ``bdir/hil.elf``.
+
+    Parameters
+    ----------
+    bdir:
+        The build folder (``build/hil`` of the source folder).
+
+    Returns
+    -------
+    list of list of str
+        The command lines, in order.
+    """
+    cc = "arm-none-eabi-gcc"
+    return [[cc, *_M4, "-std=c99", "-Wall", "-Os", "-c", "-o", str(bdir / "platform.o"),
+             "platform_cortexm.c"],
+            [cc, *_M4, *_STRICT, "-Os", "-ffunction-sections", "-fdata-sections", *_LD,
+             "-o", str(bdir / "hil.elf"), "tubempc.c", "tubempc_data.c", "hil_main.c",
+             str(bdir / "platform.o")]]
+
+
+def run_build_steps(steps: list[list[str]], out: Path) -> None:
+    """Run the build's command lines in ``out``, in order, each within 300 s.
+
+    Parameters
+    ----------
+    steps:
+        The command lines.
+    out:
+        The source folder they run in.
+
+    Raises
+    ------
+    CodegenError
+        A command exits non-zero (the command and the end of its output are quoted).
+    """
+    for cmd in steps:
+        proc = subprocess.run(cmd, cwd=out, capture_output=True, text=True, check=False,
+                              timeout=300)
+        if proc.returncode != 0:
+            raise CodegenError(f"HIL firmware build failed in {out} (exit {proc.returncode}):"
+                               f"\n{' '.join(cmd)}\n{(proc.stdout + proc.stderr)[-3000:]}")
+
+
 def build_firmware(design: Any, outdir: str | Path, target: str = "cortex-m4") -> Path:
     """Export ``design`` (float32) into ``outdir`` and build ``build/hil/hil.elf``.
 
@@ -71,22 +136,14 @@ def build_firmware(design: Any, outdir: str | Path, target: str = "cortex-m4") -
     from tubempc.codegen import export_c
     from tubempc.codegen._c_uart import HIL_MAIN_C
 
-    missing = missing_tools(target)
-    if missing:
-        raise CodegenError(f"cannot build the HIL firmware: missing {', '.join(missing)} "
-                           "(install them with `make toolchains`)")
+    require_build_tools(target)
     out = Path(outdir).resolve()
     export_c(design, out, target=target, precision="float32")
     (out / "hil_main.c").write_text(HIL_MAIN_C)
     bdir = out / "build" / "hil"
     bdir.mkdir(parents=True, exist_ok=True)
     if target == "cortex-m4":
-        cc = "arm-none-eabi-gcc"
-        steps = [[cc, *_M4, "-std=c99", "-Wall", "-Os", "-c", "-o", str(bdir / "platform.o"),
-                  "platform_cortexm.c"],
-                 [cc, *_M4, *_STRICT, "-Os", "-ffunction-sections", "-fdata-sections", *_LD,
-                  "-o", str(bdir / "hil.elf"), "tubempc.c", "tubempc_data.c", "hil_main.c",
-                  str(bdir / "platform.o")]]
+        steps = cortex_m4_build_steps(bdir)
     else:
         from tubempc.codegen._c_uart import SIMAVR_BRIDGE_C
 
@@ -103,12 +160,7 @@ def build_firmware(design: Any, outdir: str | Path, target: str = "cortex-m4") -
                  ["cc", "-O2", f"-I{_SIMAVR_HEADER.parent}", "-o",
                   str(bdir / "simavr_hil_bridge"), "simavr_hil_bridge.c", "-lsimavr",
                   "-lsimavrparts", "-lelf", "-lpthread"]]
-    for cmd in steps:
-        proc = subprocess.run(cmd, cwd=out, capture_output=True, text=True, check=False,
-                              timeout=300)
-        if proc.returncode != 0:
-            raise CodegenError(f"HIL firmware build failed in {out} (exit {proc.returncode}):"
-                               f"\n{' '.join(cmd)}\n{(proc.stdout + proc.stderr)[-3000:]}")
+    run_build_steps(steps, out)
     return bdir / "hil.elf"
 
 
