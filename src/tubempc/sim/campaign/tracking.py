@@ -355,10 +355,6 @@ class TrackingOutcome:
     thetas: np.ndarray | None = None
 
 
-def _quad(Z: np.ndarray, M: np.ndarray) -> np.ndarray:
-    return np.einsum("ri,ij,rj->r", Z, M, Z)
-
-
 def simulate_tracking_batch(model: TrackingBatchModel, x0: Any, xhat0: Any, steps: int,
                             sampler: Any, references: Any, *, rng: Any = None,
                             plant: Any = None, record: bool = False, tol: float = SIM_FLAG_TOL,
@@ -376,10 +372,10 @@ def simulate_tracking_batch(model: TrackingBatchModel, x0: Any, xhat0: Any, step
     from tubempc.sim.campaign.vectorized import (
         BatchStep,
         _batch_arguments,
-        _plant_output,
-        _plant_step,
-        _sample,
+        _lpv_move,
+        _quad,
         _Tally,
+        _tube_margins,
     )
 
     if not isinstance(model, TrackingBatchModel):
@@ -470,33 +466,15 @@ def simulate_tracking_batch(model: TrackingBatchModel, x0: Any, xhat0: Any, step
 
         step_info = BatchStep(k=k, model=model, x=x, xhat=xhat, stage=i, xbar0=xbar0,
                               ubar0=ubar0, u=u, feasible=feas, previous=previous)
-        lam, w, v = _sample(sampler, k, step_info, rng, R, model)
-        Al = np.einsum("rj,jab->rab", lam, model.A)
-        Bl = np.einsum("rj,jab->rab", lam, model.B)
-        Cl = np.einsum("rj,jab->rab", lam, model.C)
-        if plant is None:
-            y = np.einsum("rab,rb->ra", Cl, x) + v
-            x_next = np.einsum("rab,rb->ra", Al, x) + np.einsum("rab,rb->ra", Bl, u) + w
-        else:
-            y = _plant_output(plant, x, lam, v)
-            x_next = _plant_step(plant, x, u, lam, w)
-        xhat_next = (np.einsum("rab,rb->ra", Al, xhat) + np.einsum("rab,rb->ra", Bl, u)
-                     + (y - np.einsum("rab,rb->ra", Cl, xhat)) @ st.L.T)
-        xm, um = model.X.margins(x), model.U.margins(u)
-        em = st.St.margins(x - xhat)
-        cm = st.Sb.margins(xhat - xbar0)          # NaN where infeasible: a violation
-        margins = np.stack([xm, um, em, np.where(np.isnan(cm), np.inf, cm)], axis=1)
+        move = _lpv_move(step_info, sampler, rng, plant, st.L)
+        margins, recorded = _tube_margins(st, step_info, move, tally.rec is not None)
         nominal_cost[act] += (_quad(xbar0, model.Q) + _quad(ubar0, model.R))[act]
-        recorded = None if tally.rec is None else {
-            "xbar": xbar0, "ubar": ubar0, "u": u, "y": y, "lam": lam, "w": w, "v": v,
-            "x_margin": -xm, "u_margin": -um, "estimation_margin": -em,
-            "control_margin": -cm, "feasible": feas}
         if record:
             rec_r.append(r.copy())
             rec_t.append(theta.copy())
-        x, xhat = tally.step(k, model, margins, feas, w, v, x, u, x_next, xhat, xhat_next, tol,
-                             recorded)
-        previous = (lam, w, v)
+        x, xhat = tally.step(k, model, margins, feas, move.w, move.v, x, u, move.x_next, xhat,
+                             move.xhat_next, tol, recorded)
+        previous = (move.lam, move.w, move.v)
     result = tally.result(model, x, steps, tol, nominal_cost)
     if record:
         out["references"] = np.array(rec_r) if rec_r else np.zeros((0, R, nr))

@@ -172,6 +172,103 @@ _RECORDED = ("x", "xhat", "xbar", "ubar", "u", "y", "lam", "w", "v", "x_margin",
              "estimation_margin", "control_margin", "feasible", "active")
 
 
+@dataclass(frozen=True)
+class _LPVMove:
+    """One step of every run of an LPV batch loop: the sampled ``lam (R, J)``, ``w (R, n)``,
+    ``v (R, p)``, the output ``y (R, p)``, the next state ``x_next`` and estimate
+    ``xhat_next (R, n)``."""
+
+    lam: np.ndarray
+    w: np.ndarray
+    v: np.ndarray
+    y: np.ndarray
+    x_next: np.ndarray
+    xhat_next: np.ndarray
+
+
+def _lpv_move(step: BatchStep, sampler: Any, rng: np.random.Generator, plant: Any,
+              L: np.ndarray) -> _LPVMove:
+    """Sample (lam, w, v) of step ``step.k`` and move the plant and the observer.
+
+    y = C(lam) x + v, x+ = A(lam) x + B(lam) u + w (or the ``plant``), and
+    xhat+ = A(lam) xhat + B(lam) u + L (y - C(lam) xhat), with x, xhat, u those of ``step``.
+
+    Parameters
+    ----------
+    step:
+        This step's :class:`BatchStep` (what the sampler sees; ``step.model`` a
+        :class:`~tubempc.sim.campaign.model.BatchModel`).
+    sampler:
+        A :class:`BatchSampler`.
+    rng:
+        The sampler's generator.
+    plant:
+        ``None`` (the model's LPV dynamics, vectorised) or a plant as in
+        :func:`simulate_batch`.
+    L:
+        The stage's observer gain ``(n, p)``.
+
+    Returns
+    -------
+    _LPVMove
+
+    Raises
+    ------
+    DimensionError
+        The sampler returns wrong shapes.
+    """
+    model, x, xhat, u = step.model, step.x, step.xhat, step.u
+    lam, w, v = _sample(sampler, step.k, step, rng, x.shape[0], model)
+    Al = np.einsum("rj,jab->rab", lam, model.A)
+    Bl = np.einsum("rj,jab->rab", lam, model.B)
+    Cl = np.einsum("rj,jab->rab", lam, model.C)
+    if plant is None:
+        y = np.einsum("rab,rb->ra", Cl, x) + v
+        x_next = np.einsum("rab,rb->ra", Al, x) + np.einsum("rab,rb->ra", Bl, u) + w
+    else:
+        y = _plant_output(plant, x, lam, v)
+        x_next = _plant_step(plant, x, u, lam, w)
+    xhat_next = (np.einsum("rab,rb->ra", Al, xhat) + np.einsum("rab,rb->ra", Bl, u)
+                 + (y - np.einsum("rab,rb->ra", Cl, xhat)) @ L.T)
+    return _LPVMove(lam=lam, w=w, v=v, y=y, x_next=x_next, xhat_next=xhat_next)
+
+
+def _tube_margins(stage: Any, step: BatchStep, move: _LPVMove, record: bool
+                  ) -> tuple[np.ndarray, dict[str, np.ndarray] | None]:
+    """The Theorem 1 margins of a tube loop's step and, with ``record``, its recorded values.
+
+    Parameters
+    ----------
+    stage:
+        The step's :class:`~tubempc.sim.campaign.model.StageArrays` (St, Sb).
+    step:
+        This step's :class:`BatchStep` (x, xhat, xbar0, ubar0, u, feasible).
+    move:
+        This step's :class:`_LPVMove` (lam, w, v, y).
+    record:
+        Whether the loop records trajectories.
+
+    Returns
+    -------
+    margins : numpy.ndarray
+        ``(R, 4)`` depths of x in X, u in U, x - xhat in St, xhat - xbar0 in Sb (positive:
+        violated; +inf where the law is infeasible), as :meth:`_Tally.step` reads them.
+    recorded : dict or None
+        The step's values of the recorded keys but x, xhat and active (margins with the
+        positive-holds sign), or ``None`` without ``record``.
+    """
+    model, x, xhat, xbar0, u = step.model, step.x, step.xhat, step.xbar0, step.u
+    xm, um = model.X.margins(x), model.U.margins(u)
+    em = stage.St.margins(x - xhat)
+    cm = stage.Sb.margins(xhat - xbar0)          # NaN where infeasible: a violation
+    margins = np.stack([xm, um, em, np.where(np.isnan(cm), np.inf, cm)], axis=1)
+    recorded = None if not record else {
+        "xbar": xbar0, "ubar": step.ubar0, "u": u, "y": move.y, "lam": move.lam, "w": move.w,
+        "v": move.v, "x_margin": -xm, "u_margin": -um, "estimation_margin": -em,
+        "control_margin": -cm, "feasible": step.feasible}
+    return margins, recorded
+
+
 def _batch_arguments(model: Any, x0: Any, xhat0: Any, steps: Any, sampler: Any, plant: Any,
                      tol: Any, rng: Any) -> tuple[np.ndarray, np.ndarray, int, float,
                                                   np.random.Generator]:
@@ -348,32 +445,12 @@ def simulate_batch(design: Any, x0: Any, xhat0: Any, steps: int, sampler: Any, *
         u = np.where(feas[:, None], ubar0 + (xhat - xbar0) @ st.K.T, model.safe)
         step_info = BatchStep(k=k, model=model, x=x, xhat=xhat, stage=i, xbar0=xbar0,
                               ubar0=ubar0, u=u, feasible=feas, previous=previous)
-        lam, w, v = _sample(sampler, k, step_info, rng, R, model)
-        Al = np.einsum("rj,jab->rab", lam, model.A)
-        Bl = np.einsum("rj,jab->rab", lam, model.B)
-        Cl = np.einsum("rj,jab->rab", lam, model.C)
-        if plant is None:
-            y = np.einsum("rab,rb->ra", Cl, x) + v
-            x_next = np.einsum("rab,rb->ra", Al, x) + np.einsum("rab,rb->ra", Bl, u) + w
-        else:
-            y = _plant_output(plant, x, lam, v)
-            x_next = _plant_step(plant, x, u, lam, w)
-        xhat_next = (np.einsum("rab,rb->ra", Al, xhat) + np.einsum("rab,rb->ra", Bl, u)
-                     + (y - np.einsum("rab,rb->ra", Cl, xhat)) @ st.L.T)
-
-        xm = model.X.margins(x)
-        um = model.U.margins(u)
-        em = st.St.margins(x - xhat)
-        cm = st.Sb.margins(xhat - xbar0)          # NaN where infeasible: a violation
-        margins = np.stack([xm, um, em, np.where(np.isnan(cm), np.inf, cm)], axis=1)
+        move = _lpv_move(step_info, sampler, rng, plant, st.L)
+        margins, recorded = _tube_margins(st, step_info, move, tally.rec is not None)
         act = tally.active
         nominal_cost[act] += (_quad(xbar0, model.Q) + _quad(ubar0, model.R))[act]
-        recorded = None if tally.rec is None else {
-            "xbar": xbar0, "ubar": ubar0, "u": u, "y": y, "lam": lam, "w": w, "v": v,
-            "x_margin": -xm, "u_margin": -um, "estimation_margin": -em,
-            "control_margin": -cm, "feasible": feas}
-        x, xhat = tally.step(k, model, margins, feas, w, v, x, u, x_next, xhat, xhat_next, tol,
-                             recorded)
-        previous = (lam, w, v)
+        x, xhat = tally.step(k, model, margins, feas, move.w, move.v, x, u, move.x_next, xhat,
+                             move.xhat_next, tol, recorded)
+        previous = (move.lam, move.w, move.v)
 
     return tally.result(model, x, steps, tol, nominal_cost)
