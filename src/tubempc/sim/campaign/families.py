@@ -19,6 +19,7 @@ initial error set X0_err (or at its vertices, the extreme starts), as Theorem 1 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -39,6 +40,51 @@ __all__ = ["FAMILIES", "make_sampler", "sample_initial", "uniform_in", "BatchUni
 _MAX_ROUNDS = 1000
 
 
+def sample_by_rejection(lo: np.ndarray, hi: np.ndarray, k: int, rng: np.random.Generator,
+                        keep: Callable[[np.ndarray], np.ndarray],
+                        failure: Callable[[int, int], str]) -> np.ndarray:
+    """k points uniform in the box [lo, hi] among those that ``keep`` accepts.
+
+    Each round draws as many candidates as are missing, twice over and at least 64, and keeps
+    the first accepted ones, for at most ``_MAX_ROUNDS`` rounds.
+
+    Parameters
+    ----------
+    lo, hi:
+        The box's corners ``(d,)``.
+    k:
+        How many points.
+    rng:
+        The generator.
+    keep:
+        ``keep(Z (c, d))``: the accepted rows of the candidates, in their order.
+    failure:
+        ``failure(accepted, rounds)``: the message when too few were accepted.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(k, d)``.
+
+    Raises
+    ------
+    NotConvergedError
+        Fewer than k accepted in ``_MAX_ROUNDS`` rounds.
+    """
+    out = np.empty((k, lo.size))
+    got = 0
+    for _ in range(_MAX_ROUNDS):
+        if got >= k:
+            return out
+        Z = rng.uniform(lo, hi, size=(max(64, 2 * (k - got)), lo.size))
+        Z = keep(Z)[:k - got]
+        out[got:got + Z.shape[0]] = Z
+        got += Z.shape[0]
+    if got >= k:
+        return out
+    raise NotConvergedError(failure(got, _MAX_ROUNDS), iterations=_MAX_ROUNDS)
+
+
 def uniform_in(H: HRep, vertices: np.ndarray, k: int, rng: np.random.Generator,
                name: str) -> np.ndarray:
     """k points uniform in the compact set {z : H z <= h} with the given vertices (rejection
@@ -48,23 +94,43 @@ def uniform_in(H: HRep, vertices: np.ndarray, k: int, rng: np.random.Generator,
     width = hi - lo
     if np.any(width <= SIM_DEGENERATE_WIDTH * max(1.0, float(width.max()))):
         return rng.dirichlet(np.ones(vertices.shape[0]), size=k) @ vertices
-    out = np.empty((k, vertices.shape[1]))
-    got = 0
-    for _ in range(_MAX_ROUNDS):
-        if got >= k:
-            return out
-        Z = rng.uniform(lo, hi, size=(max(64, 2 * (k - got)), lo.size))
-        Z = Z[H.margins(Z) <= 0.0][:k - got]
-        out[got:got + Z.shape[0]] = Z
-        got += Z.shape[0]
-    if got >= k:
-        return out
-    raise NotConvergedError(f"rejection sampling of {name} accepted {got} of {k} points in "
-                            f"{_MAX_ROUNDS} rounds", iterations=_MAX_ROUNDS)
+    return sample_by_rejection(
+        lo, hi, k, rng, lambda Z: Z[H.margins(Z) <= 0.0],
+        lambda got, rounds: f"rejection sampling of {name} accepted {got} of {k} points in "
+                            f"{rounds} rounds")
 
 
 def _vertex_rows(V: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
     return V[rng.integers(V.shape[0], size=k)]
+
+
+def with_initial_error(model: Any, xhat0: np.ndarray, rng: np.random.Generator,
+                       error: str) -> tuple[np.ndarray, np.ndarray]:
+    """``(x0, xhat0)``: the estimates ``xhat0 (runs, n)`` and x0 = xhat0 + e, e in the model's
+    initial error set X0_err.
+
+    Parameters
+    ----------
+    model:
+        A batch model (``nx``, ``initial_error``).
+    xhat0:
+        The initial estimates ``(runs, n)``.
+    rng:
+        The generator.
+    error:
+        ``"uniform"``: e uniform in X0_err; else (``"vertices"``) at its vertices.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        ``(x0, xhat0)``, each ``(runs, n)``.
+    """
+    n, runs = model.nx, xhat0.shape[0]
+    E0 = model.initial_error
+    Hs, Vs = hrep(E0, "initial_error", n), vertices_of(E0, "initial_error", n)
+    err = uniform_in(Hs, Vs, runs, rng, "initial_error") if error == "uniform" \
+        else _vertex_rows(Vs, runs, rng)
+    return xhat0 + err, xhat0
 
 
 def _one_hot(j: np.ndarray, J: int) -> np.ndarray:
@@ -302,21 +368,7 @@ def sample_initial(model: BatchModel, runs: int, rng: np.random.Generator, *,
         X = np.repeat(xh[None, :], runs, axis=0)
     else:
         lo, hi = _parameter_box(law)
-        X = np.empty((runs, n))
-        got = 0
-        for _ in range(_MAX_ROUNDS):
-            if got >= runs:
-                break
-            cand = rng.uniform(lo, hi, size=(max(64, 2 * (runs - got)), n))
-            _, feas = evaluate_law(law, cand, n)
-            cand = cand[feas][:runs - got]
-            X[got:got + cand.shape[0]] = cand
-            got += cand.shape[0]
-        if got < runs:
-            raise NotConvergedError(f"sampling the domain of attraction accepted {got} of "
-                                    f"{runs} points", iterations=_MAX_ROUNDS)
-    E0 = model.initial_error
-    Hs, Vs = hrep(E0, "initial_error", n), vertices_of(E0, "initial_error", n)
-    err = uniform_in(Hs, Vs, runs, rng, "initial_error") if error == "uniform" \
-        else _vertex_rows(Vs, runs, rng)
-    return X + err, X
+        X = sample_by_rejection(
+            lo, hi, runs, rng, lambda cand: cand[evaluate_law(law, cand, n)[1]],
+            lambda got, _: f"sampling the domain of attraction accepted {got} of {runs} points")
+    return with_initial_error(model, X, rng, error)

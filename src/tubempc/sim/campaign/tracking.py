@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from tubempc.errors import DimensionError, NotConvergedError
+from tubempc.errors import DimensionError
 from tubempc.sim._sets import HRep, hrep, vertices_of
 from tubempc.sim.campaign.model import BatchModel, StageArrays, _ro, _shared_arrays
 from tubempc.tolerances import CAMPAIGN_VALUE_DECREASE_TOL, SIM_FLAG_TOL
@@ -64,8 +64,6 @@ TRACKING_CONDITIONS: tuple[str, ...] = ("value_decrease",)
 TRACKING_MEASURES: tuple[str, ...] = (
     "worst_value_excess", "reference_segments", "unreachable_segments", "settle_checked",
     "unsettled_segments", "worst_settle_depth", "worst_theta_error")
-#: Rejection rounds when drawing levels (each draws at least 64 candidates).
-_MAX_ROUNDS = 1000
 #: A reference r counts as unreachable when |G theta_s(r) - r|_inf exceeds this share of the
 #: reference range's widest side (far above the explicit law's round-off, ~1e-12).
 _UNREACHABLE_REL = 1e-6
@@ -230,27 +228,23 @@ def _levels(model: TrackingBatchModel, k: int, rng: np.random.Generator,
             unreachable: bool) -> np.ndarray:
     """k levels uniform in the reference range (``unreachable``: among its unreachable
     references; by rejection from the range's box)."""
+    from tubempc.sim.campaign.families import sample_by_rejection
+
     Vr = model.reference_vertices
     lo, hi = Vr.min(axis=0), Vr.max(axis=0)
     scale = _UNREACHABLE_REL * max(1.0, float(np.max(hi - lo)))
-    out = np.empty((k, lo.size))
-    got = 0
-    for _ in range(_MAX_ROUNDS):
-        if got >= k:
-            return out
-        Z = rng.uniform(lo, hi, size=(max(64, 2 * (k - got)), lo.size))
+
+    def keep(Z: np.ndarray) -> np.ndarray:
         Z = Z[model.reference_range.margins(Z) <= 0.0]
         if unreachable:
             gap = np.max(np.abs(model.closest_admissible(Z) @ model.G.T - Z), axis=1)
             Z = Z[gap > scale]
-        Z = Z[:k - got]
-        out[got:got + Z.shape[0]] = Z
-        got += Z.shape[0]
-    if got >= k:
-        return out
+        return Z
+
     what = "unreachable reference levels" if unreachable else "reference levels"
-    raise NotConvergedError(f"drawing {what} accepted {got} of {k} in {_MAX_ROUNDS} rounds",
-                            iterations=_MAX_ROUNDS)
+    return sample_by_rejection(
+        lo, hi, k, rng, keep,
+        lambda got, rounds: f"drawing {what} accepted {got} of {k} in {rounds} rounds")
 
 
 def has_unreachable(model: TrackingBatchModel, rng: np.random.Generator) -> bool:
@@ -296,7 +290,7 @@ def sample_tracking_initial(model: TrackingBatchModel, runs: int, rng: np.random
     over the stage-1 feasible set (the same for every reference: r enters only the cost;
     rejection from the xhat part of the law's parameter box, tested at an interior point of
     the reference range) and x0 - xhat0 in X0_err (uniform or at its vertices)."""
-    from tubempc.sim.campaign.families import _vertex_rows, uniform_in
+    from tubempc.sim.campaign.families import sample_by_rejection, with_initial_error
 
     if error not in ("uniform", "vertices"):
         raise DimensionError(f"error must be 'uniform' or 'vertices'; got {error!r}")
@@ -305,25 +299,16 @@ def sample_tracking_initial(model: TrackingBatchModel, runs: int, rng: np.random
     lo, hi = law.solution.problem.Theta.bounding_box()
     lo, hi = np.asarray(lo, float)[:n], np.asarray(hi, float)[:n]
     r_mid = model.reference_vertices.mean(axis=0)
-    X = np.empty((runs, n))
-    got = 0
-    for _ in range(_MAX_ROUNDS):
-        if got >= runs:
-            break
-        cand = rng.uniform(lo, hi, size=(max(64, 2 * (runs - got)), n))
+
+    def keep(cand: np.ndarray) -> np.ndarray:
         P = np.hstack([cand, np.repeat(r_mid[None, :], cand.shape[0], axis=0)])
-        feas = law.solution.locate_many(P) >= 0
-        cand = cand[feas][:runs - got]
-        X[got:got + cand.shape[0]] = cand
-        got += cand.shape[0]
-    if got < runs:
-        raise NotConvergedError(f"sampling the tracking domain of attraction accepted {got} "
-                                f"of {runs} points", iterations=_MAX_ROUNDS)
-    E0 = model.initial_error
-    Hs, Vs = hrep(E0, "initial_error", n), vertices_of(E0, "initial_error", n)
-    err = uniform_in(Hs, Vs, runs, rng, "initial_error") if error == "uniform" \
-        else _vertex_rows(Vs, runs, rng)
-    return X + err, X
+        return cand[law.solution.locate_many(P) >= 0]
+
+    X = sample_by_rejection(
+        lo, hi, runs, rng, keep,
+        lambda got, _: f"sampling the tracking domain of attraction accepted {got} of {runs} "
+                       f"points")
+    return with_initial_error(model, X, rng, error)
 
 
 @dataclass(frozen=True)
