@@ -57,6 +57,7 @@ PROBLEMS = [("double integrator N=5", lambda: double_integrator(5), True),
             ("two-mass (4 states) N=4", lambda: two_mass(4), True),
             ("two-mass (4 states) N=6", lambda: two_mass(6), False),
             ("two-mass (4 states) N=8", lambda: two_mass(8), False),
+            ("two-mass (4 states) N=10", lambda: two_mass(10), False),
             ("chain (6 states) N=2", lambda: two_mass(2, masses=3), False)]
 
 
