@@ -88,6 +88,10 @@ def test_campaign_command_holds_and_writes_its_summary(tmp_path):
     assert not (tmp_path / "bad").exists()
     assert main(["campaign", "case-3.1-estimated", "--controller", "mayne2006", "--runs",
                  "4", "--steps", "5", "--out", str(tmp_path / "bad")]) == 2
+    # a reference option is refused by name, not ignored
+    assert main(["campaign", "case-3.2-estimated", "--reference-period", "4", "--runs", "4",
+                 "--steps", "5", "--out", str(tmp_path / "bad")]) == 2
+    assert not (tmp_path / "bad").exists()
 
 
 def test_bad_arguments_are_typed_errors(designs_, tmp_path):

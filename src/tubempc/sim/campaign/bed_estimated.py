@@ -394,6 +394,13 @@ def run_cli(args: Any) -> int:
     if args.design is not None or args.scheduler is not None or args.controller != "proposed":
         raise DimensionError(f"{args.case} runs in-process (vectorised) with its own design: "
                              "--design, --scheduler and --controller are not for it")
+    given = [flag for flag, attr in (("--reference-period", "reference_period"),
+                                     ("--settle-steps", "settle_steps"),
+                                     ("--unreachable-fraction", "unreachable_fraction"))
+             if getattr(args, attr, None) is not None]
+    if given:  # a regulation design: a reference option would be silently ignored
+        raise DimensionError(f"{', '.join(given)}: reference options are for tracking "
+                             f"designs; {args.case} regulates the bed at 70 C")
     fams = str(args.families).replace(" ", "")
     families = FAMILIES if fams == ",".join(LPV_FAMILIES) else tuple(
         f for f in fams.split(",") if f)
