@@ -65,3 +65,13 @@ def test_bad_requests(estimated, tmp_path):
         run_hil_estimated("case-3.9", out=tmp_path, estimated=estimated)
     with pytest.raises(DimensionError, match="variants"):
         run_hil_estimated("case-3.2", out=tmp_path, variants=[7], estimated=estimated)
+
+
+def test_estimated_with_a_saved_design_is_refused(tmp_path, capsys):
+    """--parameter-information estimated names the bed's own design: with --design it is an
+    error naming the option (exit 2, nothing written), before the file is read."""
+    out = tmp_path / "hil"
+    code = main(["hil", "--design", str(tmp_path / "design.json"), "--parameter-information",
+                 "estimated", "--out", str(out)])
+    assert code == 2 and not out.exists()
+    assert "--parameter-information estimated is for --case" in capsys.readouterr().err

@@ -74,6 +74,11 @@ def run(args: argparse.Namespace) -> int:
     """Run the loop; 0, or EXIT_VIOLATION when a constraint was violated or the firmware's
     trajectory left the float32 tolerance of the all-Python loop."""
     if getattr(args, "design", None) is not None:
+        if getattr(args, "parameter_information", "measured") == "estimated":
+            from tubempc.errors import DimensionError
+
+            raise DimensionError("--parameter-information estimated is for --case (the bed's "
+                                 f"offset-free design); {args.design} is a saved design")
         return _run_design(args)
     if getattr(args, "parameter_information", "measured") == "estimated":
         from tubempc.hil.estimated import run_hil_estimated
